@@ -143,11 +143,47 @@ def test_fallback_paths_match_scipy(monkeypatch):
     ref = scipy_labels(x, CUT)
     monkeypatch.setattr(clustering, "_EXHAUSTIVE_CHUNK", 4)
     assert same_partition(cluster_points(x, CUT), ref)
+    # Every point-by-point cell pair through the bounding-box narrowing, and
+    # every narrowed remainder through the kd-tree test.
+    monkeypatch.setattr(clustering, "_FILTERED_PAIR_MIN", 4)
+    assert same_partition(cluster_points(x, CUT), ref)
+    monkeypatch.setattr(clustering, "_FILTERED_PAIR_MIN", 0)
+    assert same_partition(cluster_points(x, CUT), ref)
     monkeypatch.setattr(clustering, "_UNION_FIND_ROUNDS", 1)
     assert same_partition(cluster_points(x, CUT), ref)
     monkeypatch.undo()
     far = x + 1e9
     assert same_partition(cluster_points(far, CUT), scipy_labels(far, CUT))
+
+
+def _cap(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
+    """n points on the 20-degree cap about +x of a sphere of ``radius`` at 0."""
+    cos_t = rng.uniform(np.cos(np.radians(20.0)), 1.0, n)
+    phi = rng.uniform(0.0, 2.0 * np.pi, n)
+    sin_t = np.sqrt(1.0 - cos_t**2)
+    u = np.stack([cos_t, sin_t * np.cos(phi), sin_t * np.sin(phi)], axis=1)
+    u[0] = [1.0, 0.0, 0.0]
+    return radius * u
+
+
+@pytest.mark.parametrize("gap", [0.399, 0.42])
+def test_dense_concentric_caps_match_scipy(gap, monkeypatch):
+    """Close-range density: cells of hundreds of points. Two concentric caps
+    ``gap`` apart radially are linked exactly when gap <= cutoff. At 0.42 m the
+    bounding boxes of facing cells are still closer than the cutoff, so their
+    cell pairs go point by point through the bounding-box narrowing (at
+    0.399 m cell representatives link the caps first)."""
+    calls = []
+    narrowed = clustering._boxed_sets_linked
+    monkeypatch.setattr(
+        clustering, "_boxed_sets_linked", lambda *a: calls.append(1) or narrowed(*a)
+    )
+    rng = np.random.default_rng(3)
+    x = np.vstack([_cap(rng, 1500, 0.5), _cap(rng, 1500, 0.5 + gap)])
+    labels = cluster_points(x, CUT)
+    assert bool(calls) == (gap > CUT), "narrowing path use"
+    assert same_partition(labels, scipy_labels(x, CUT))
+    assert labels.max() + 1 == (1 if gap <= CUT else 2)
 
 
 def test_chain_links_distant_ends():

@@ -37,6 +37,10 @@ _PAIR_INFLATE = 1e-9
 the exact pdist formula."""
 _EXHAUSTIVE_CHUNK = 1_000_000
 """Point pairs evaluated at once in the point-by-point pass (bounds memory)."""
+_FILTERED_PAIR_MIN = 16_384
+"""Point pairs of a cell pair from which its points are first narrowed to those
+near the other cell's bounding box (dense close-range returns: cells of
+hundreds of points, of which only a face layer can link)."""
 _LOOKUP_TABLE_MAX = 1 << 23
 """Largest padded cell-key space (entries) for which a dense lookup table is built."""
 _UNION_FIND_ROUNDS = 40
@@ -202,14 +206,15 @@ def _cell_pairs_linked(cs, starts, counts, ca, cb, cutoff: float) -> np.ndarray:
     na, nb = counts[ca], counts[cb]
     sizes = na * nb
     found = np.zeros(ca.size, dtype=bool)
-    big = sizes > _EXHAUSTIVE_CHUNK
-    # Huge pairs (degenerate input, e.g. thousands of near-duplicates) are
-    # tested by nearest-neighbour queries instead of full enumeration.
+    big = sizes > _FILTERED_PAIR_MIN
+    # Large pairs (dense close-range returns, or degenerate input such as
+    # thousands of near-duplicates): narrow each side to the points near the
+    # other's bounding box, then test the rest.
     pts = np.column_stack(cs)
     for k in np.flatnonzero(big):
         a = pts[starts[ca[k]] : starts[ca[k]] + na[k]]
         b = pts[starts[cb[k]] : starts[cb[k]] + nb[k]]
-        found[k] = _sets_linked(a, b, cutoff)
+        found[k] = _boxed_sets_linked(a, b, cutoff)
     small = np.flatnonzero(~big)
     csum = np.cumsum(sizes[small])
     lo = 0
@@ -225,6 +230,25 @@ def _cell_pairs_linked(cs, starts, counts, ca, cb, cutoff: float) -> np.ndarray:
         found[pair[_dist(cs, ia, ib) <= cutoff]] = True
         lo = hi
     return found
+
+
+def _boxed_sets_linked(a: np.ndarray, b: np.ndarray, cutoff: float) -> bool:
+    """:func:`_sets_linked` after dropping the points of each set farther than
+    the cutoff from the other set's bounding box (they cannot be in a linked
+    pair); small remainders are tested pair by pair."""
+    r = cutoff * (1.0 + _PAIR_INFLATE)
+    a_lo, a_hi = a.min(axis=0) - r, a.max(axis=0) + r
+    b_lo, b_hi = b.min(axis=0) - r, b.max(axis=0) + r
+    a = a[((a >= b_lo) & (a <= b_hi)).all(axis=1)]
+    b = b[((b >= a_lo) & (b <= a_hi)).all(axis=1)]
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return False
+    if a.shape[0] * b.shape[0] > _FILTERED_PAIR_MIN:
+        return _sets_linked(a, b, cutoff)
+    cols = tuple(np.concatenate([a[:, k], b[:, k]]) for k in range(3))
+    ia = np.repeat(np.arange(a.shape[0]), b.shape[0])
+    ib = a.shape[0] + np.tile(np.arange(b.shape[0]), a.shape[0])
+    return bool(np.any(_dist(cols, ia, ib) <= cutoff))
 
 
 def _sets_linked(a: np.ndarray, b: np.ndarray, cutoff: float) -> bool:

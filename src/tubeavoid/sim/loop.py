@@ -33,8 +33,8 @@ from tubeavoid.scenario import Scenario
 from tubeavoid.sim.result import RunResult
 from tubeavoid.tracking import TrackManager
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate, Scan, TrackerOutput
-from tubeavoid.vehicle.control import position_control
-from tubeavoid.vehicle.dynamics import hover_state, rk4_step
+from tubeavoid.vehicle.control import _control, _ctrl_consts
+from tubeavoid.vehicle.dynamics import _clip_u, _consts, _rk4, hover_state
 from tubeavoid.world.lidar import lidar_scan
 from tubeavoid.world.obstacles import obstacle_positions
 
@@ -114,6 +114,8 @@ def simulate(
     algorithm: str = "tube",
     seed: int | None = None,
     progress: Callable[[float], None] | None = None,
+    *,
+    perception: bool = True,
 ) -> RunResult:
     """Fly one scenario closed loop and log everything.
 
@@ -129,6 +131,11 @@ def simulate(
         clutter). Without noise the run is deterministic whatever the seed.
     progress : callable, optional
         Called with the simulated time (s) once per simulated second.
+    perception : bool
+        Cluster and track every delivered scan (default). False, allowed only
+        with ``algorithm="none"`` (which does not use the tracks), flies the
+        world and the LiDAR alone: scans and their per-obstacle point counts
+        (hence ``first_detected_s``) are logged, the track log stays empty.
 
     Returns
     -------
@@ -137,6 +144,8 @@ def simulate(
         goal (within ``goal_tolerance_m``) or at ``duration_s``.
     """
     guide = guidance_function(algorithm, scenario.params)
+    if not perception and guide is not None:
+        raise ValueError(f"perception=False needs algorithm 'none', got {algorithm!r}")
     params = scenario.params
     veh, ctrl, sens, sim, faults = (
         params.vehicle,
@@ -157,15 +166,22 @@ def simulate(
     tracker = TrackManager(params.tracking, dt_s=every * dt, sensor_range_m=sens.range_m)
     noisy = sens.range_noise_std_m > 0 or sens.dropout_prob > 0
 
-    # per-tick log, preallocated
-    k_max = n_ticks + 1
-    t_log = np.arange(k_max) * dt
-    state_log = np.empty((k_max, 19))
-    desired_log = np.empty((k_max, 3))
-    att_log = np.empty((k_max, 3))
-    centers_log = np.empty((k_max, n_obs, 3))
-    sep_log = np.empty((k_max, n_obs))
+    # Obstacle truth does not depend on the vehicle: every tick at once.
+    t_log = np.arange(n_ticks + 1) * dt
+    if n_obs:
+        centers_all = np.stack([ob.positions(t_log) for ob in obstacles], axis=1)
+    else:
+        centers_all = np.zeros((t_log.size, 0, 3))
+    center_rows = centers_all.tolist()
+    radii_l = radii.tolist()
+    gx, gy, gz = goal.tolist()
+    body_r, goal_tol = veh.body_radius_m, sim.goal_tolerance_m
+    vc, cc = _consts(veh), _ctrl_consts(ctrl)
 
+    # Per-tick logs as lists of float rows (cheaper than array row writes).
+    state_rows: list[list[float]] = []
+    desired_rows: list[tuple[float, float, float]] = []
+    att_rows: list[tuple[float, float, float]] = []
     scans_t, scan_pts, scan_n, scan_lost = [], [], [], []
     step_t, step_case, step_ncl = [], [], []
     tr_rows: list[tuple] = []
@@ -173,35 +189,44 @@ def simulate(
     est_rows: list[tuple] = []
     pending: deque[tuple[int, Scan]] = deque()
 
-    x = hover_state(np.asarray(scenario.uav_position, float), math.radians(ctrl.yaw_deg), veh)
-    desired = goal.copy()
-    att_cmd = np.zeros(3)
+    xl = hover_state(np.asarray(scenario.uav_position, float), math.radians(ctrl.yaw_deg), veh)
+    xl = xl.tolist()
+    desired = (gx, gy, gz)
+    att_cmd = (0.0, 0.0, 0.0)
     latest: TrackerOutput | None = None
     outcome, t_collision, t_goal = "timeout", None, None
+    second = int(round(1.0 / dt))
     wall0 = time.perf_counter()
     k = 0
-    for k in range(k_max):
+    for k in range(t_log.size):
         t = k * dt
-        pos = x[0:3]
-        centers = obstacle_positions(obstacles, t) if n_obs else np.zeros((0, 3))
-        sep = np.linalg.norm(centers - pos, axis=1) - radii if n_obs else np.zeros(0)
-        state_log[k] = x
-        centers_log[k] = centers
-        sep_log[k] = sep
+        px, py, pz = xl[0], xl[1], xl[2]
+        state_rows.append(xl)
 
-        if n_obs and sep.min() < veh.body_radius_m:
-            outcome, t_collision = "collision", t
-            desired_log[k], att_log[k] = desired, att_cmd
-            break
-        if np.linalg.norm(goal - pos) <= sim.goal_tolerance_m:
+        if n_obs:
+            sep_min = min(
+                math.sqrt((cx - px) * (cx - px) + (cy - py) * (cy - py) + (cz - pz) * (cz - pz))
+                - rad
+                for (cx, cy, cz), rad in zip(center_rows[k], radii_l, strict=True)
+            )
+            if sep_min < body_r:
+                outcome, t_collision = "collision", t
+                desired_rows.append(desired)
+                att_rows.append(att_cmd)
+                break
+        ex, ey, ez = gx - px, gy - py, gz - pz
+        if math.sqrt(ex * ex + ey * ey + ez * ez) <= goal_tol:
             outcome, t_goal = "goal_reached", t
-            desired_log[k], att_log[k] = desired, att_cmd
+            desired_rows.append(desired)
+            att_rows.append(att_cmd)
             break
 
         sensor_tick = k % every == 0
         if sensor_tick:
+            pos = np.array(xl[0:3])
+            centers = centers_all[k]
             scan_rng = rng if noisy else None
-            scan = lidar_scan(pos.copy(), centers, radii, sens, time_s=t, rng=scan_rng)
+            scan = lidar_scan(pos, centers, radii, sens, time_s=t, rng=scan_rng)
             counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
             lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob
             scans_t.append(t)
@@ -217,7 +242,8 @@ def simulate(
                         np.vstack([scan.points, extra]),
                         np.concatenate([scan.hit_index, -np.ones(len(extra), dtype=int)]),
                     )
-                pending.append((k + latency_ticks, scan))
+                if perception:
+                    pending.append((k + latency_ticks, scan))
 
         while pending and pending[0][0] <= k:
             _, delivered = pending.popleft()
@@ -241,22 +267,31 @@ def simulate(
             ids: list[int] = []
             if guide is not None and latest is not None:
                 estimates, ids = estimates_from_tracks(latest, t)
-                decision = guide(pos.copy(), x[3:6].copy(), goal, estimates)
+                decision = guide(pos.copy(), np.array(xl[3:6]), goal, estimates)
                 gi = len(dec_rows)
                 for e, tid in zip(estimates, ids, strict=True):
                     est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
-            desired = setpoint_for(decision, goal)
+            setpoint = setpoint_for(decision, goal)
+            if not np.isfinite(setpoint).all():
+                raise ValueError(f"guidance gave a non-finite setpoint {setpoint}")
+            desired = tuple(setpoint.tolist())
             if guide is not None:
-                dec_rows.append(_decision_row(t, pos, x[3:6], decision, ids))
+                dec_rows.append(_decision_row(t, pos, np.array(xl[3:6]), decision, ids))
 
-        cmd = position_control(x, desired, ctrl, veh)
-        att_cmd = np.asarray(cmd.attitude_cmd, dtype=float)
-        desired_log[k] = desired
-        att_log[k] = att_cmd
-        x = rk4_step(x, cmd.rotor_speed_cmd, dt, veh)
-        if progress is not None and k % int(round(1.0 / dt)) == 0 and k > 0:
+        # The controller and the RK4 step on floats (position_control and
+        # rk4_step without their array wrappers; same arithmetic).
+        w, _, roll_c, pitch_c, *_ = _control(xl, *desired, vc, cc)
+        att_cmd = (roll_c, pitch_c, cc.yaw)
+        desired_rows.append(desired)
+        att_rows.append(att_cmd)
+        xl = _rk4(xl, _clip_u(w, vc), dt, vc)
+        if progress is not None and k % second == 0 and k > 0:
             progress(t)
 
+    state_log = np.array(state_rows, dtype=float)
+    centers_log = centers_all[: k + 1]
+    # Same arithmetic as a per-tick norm: ((dx^2 + dy^2) + dz^2) along the last axis.
+    sep_log = np.linalg.norm(centers_log - state_log[:, None, 0:3], axis=2) - radii
     n = k + 1
     wall = time.perf_counter() - wall0
     return RunResult(
@@ -273,11 +308,11 @@ def simulate(
         goal=goal,
         radii=radii,
         t=t_log[:n],
-        state=state_log[:n],
-        desired=desired_log[:n],
-        attitude_cmd=att_log[:n],
-        obstacle_centers=centers_log[:n],
-        separation=sep_log[:n],
+        state=state_log,
+        desired=np.array(desired_rows, dtype=float).reshape(n, 3),
+        attitude_cmd=np.array(att_rows, dtype=float).reshape(n, 3),
+        obstacle_centers=centers_log.copy(),
+        separation=sep_log,
         scan_t=np.array(scans_t, dtype=float),
         scan_points_per_obstacle=np.array(scan_pts, dtype=int).reshape(len(scan_pts), n_obs),
         scan_n_points=np.array(scan_n, dtype=int),

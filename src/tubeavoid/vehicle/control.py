@@ -181,6 +181,27 @@ def position_control(
         raise ValueError(f"state must have 19 elements, got {len(xl)}")
     if not (math.isfinite(xd) and math.isfinite(yd) and math.isfinite(zd)):
         raise ValueError(f"desired position must be finite, got {(xd, yd, zd)}")
+    (w, thrust, roll_c, pitch_c, ax, ay, az, vcx, vcy, vcz, mx, my, mz, saturated) = _control(
+        xl, xd, yd, zd, c, k
+    )
+    return ControlCommand(
+        rotor_speed_cmd=np.array(w),
+        thrust_n=thrust,
+        attitude_cmd=np.array((roll_c, pitch_c, k.yaw)),
+        accel_cmd=np.array((ax, ay, az)),
+        velocity_cmd=np.array((vcx, vcy, vcz)),
+        moment_cmd_nm=np.array((mx, my, mz)),
+        saturated=saturated,
+    )
+
+
+def _control(
+    xl: list[float], xd: float, yd: float, zd: float, c: _Consts, k: _CtrlConsts
+) -> tuple:
+    """The controller on floats (validated inputs): :func:`position_control` without
+    the arrays. Returns (rotor speeds list, thrust, roll_c, pitch_c, ax, ay, az,
+    vcx, vcy, vcz, mx, my, mz, saturated); the simulation loop calls it directly.
+    """
     (px, py, pz, vx, vy, vz, qw, qx, qy, qz, p, q, r) = xl[:13]
 
     # Outer loop: velocity command saturated at cruise speed.
@@ -241,12 +262,4 @@ def position_control(
         mx = a[0] * s0 + a[1] * s1 + a[2] * s2 + a[3] * s3 + a[4] * s4 + a[5] * s5
         my = b[0] * s0 + b[1] * s1 + b[2] * s2 + b[3] * s3 + b[4] * s4 + b[5] * s5
         mz = d[0] * s0 + d[1] * s1 + d[2] * s2 + d[3] * s3 + d[4] * s4 + d[5] * s5
-    return ControlCommand(
-        rotor_speed_cmd=np.array(w),
-        thrust_n=thrust,
-        attitude_cmd=np.array((roll_c, pitch_c, k.yaw)),
-        accel_cmd=np.array((ax, ay, az)),
-        velocity_cmd=np.array((vcx, vcy, vcz)),
-        moment_cmd_nm=np.array((mx, my, mz)),
-        saturated=saturated,
-    )
+    return (w, thrust, roll_c, pitch_c, ax, ay, az, vcx, vcy, vcz, mx, my, mz, saturated)

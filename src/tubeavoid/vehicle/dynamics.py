@@ -166,6 +166,7 @@ class _Consts:
         "wmin",
         "wmax",
         "pinv",
+        "flat",
     )
 
     def __init__(self, p: VehicleParams) -> None:
@@ -189,6 +190,12 @@ class _Consts:
         self.wmin = p.rotor_speed_min_radps
         self.wmax = p.rotor_speed_max_radps
         self.pinv = tuple(tuple(r) for r in np.linalg.pinv(a).tolist())
+        # Everything the float kernel needs, in the order it unpacks them.
+        self.flat = (
+            self.kt, self.inv_m, self.cd_m, self.ixx, self.iyy, self.izz,
+            self.inv_ixx, self.inv_iyy, self.inv_izz, self.cw, self.inv_tau,
+            *self.mx, *self.my, *self.mz,
+        )  # fmt: skip
 
 
 def _cached_per_params(cache: dict, p: object, build: type) -> object:
@@ -215,35 +222,57 @@ def _consts(p: VehicleParams) -> _Consts:
 
 def _deriv(x: list[float], u: list[float], c: _Consts) -> list[float]:
     """State derivative on floats; ``u`` already clipped to the rotor limits."""
+    return list(_stage_deriv(x, None, 0.0, u, c.flat))
+
+
+def _stage_deriv(
+    x: list[float],
+    k: tuple[float, ...] | None,
+    h: float,
+    u: list[float],
+    flat: tuple[float, ...],
+) -> tuple[float, ...]:
+    """Derivative at the RK stage state ``x + h k`` (at ``x`` when k is None).
+
+    The float kernel: the stage state is formed in locals (no list per stage)
+    and the constants come in one flat tuple. The derivative does not depend
+    on position, so position is not formed.
+    """
     (_, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r, w0, w1, w2, w3, w4, w5) = x
+    if k is not None:
+        (_, _, _, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13, e14, e15, e16, e17, e18) = k
+        vx, vy, vz = vx + h * e3, vy + h * e4, vz + h * e5
+        qw, qx, qy, qz = qw + h * e6, qx + h * e7, qy + h * e8, qz + h * e9
+        p, q, r = p + h * e10, q + h * e11, r + h * e12
+        w0, w1, w2 = w0 + h * e13, w1 + h * e14, w2 + h * e15
+        w3, w4, w5 = w3 + h * e16, w4 + h * e17, w5 + h * e18
+    (kt, inv_m, cd, ixx, iyy, izz, inv_ixx, inv_iyy, inv_izz, cw, it,
+     a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5, d0, d1, d2, d3, d4, d5) = flat  # fmt: skip
+    u0, u1, u2, u3, u4, u5 = u
     s0, s1, s2, s3, s4, s5 = w0 * w0, w1 * w1, w2 * w2, w3 * w3, w4 * w4, w5 * w5
-    thrust = c.kt * (s0 + s1 + s2 + s3 + s4 + s5)
-    a, b, d = c.mx, c.my, c.mz
-    mx = a[0] * s0 + a[1] * s1 + a[2] * s2 + a[3] * s3 + a[4] * s4 + a[5] * s5
-    my = b[0] * s0 + b[1] * s1 + b[2] * s2 + b[3] * s3 + b[4] * s4 + b[5] * s5
-    mz = d[0] * s0 + d[1] * s1 + d[2] * s2 + d[3] * s3 + d[4] * s4 + d[5] * s5
+    thrust = kt * (s0 + s1 + s2 + s3 + s4 + s5)
+    mx = a0 * s0 + a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4 + a5 * s5
+    my = b0 * s0 + b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4 + b5 * s5
+    mz = d0 * s0 + d1 * s1 + d2 * s2 + d3 * s3 + d4 * s4 + d5 * s5
     # Thrust along body -z: world force is -T times the third column of R(q).
-    tm = thrust * c.inv_m
-    cd = c.cd_m
-    ax = -tm * 2.0 * (qx * qz + qw * qy) - cd * vx
-    ay = -tm * 2.0 * (qy * qz - qw * qx) - cd * vy
-    az = GRAVITY_MPS2 - tm * (1.0 - 2.0 * (qx * qx + qy * qy)) - cd * vz
-    # q_dot = q (x) (0, omega) / 2, body rates.
-    dqw = -0.5 * (qx * p + qy * q + qz * r)
-    dqx = 0.5 * (qw * p + qy * r - qz * q)
-    dqy = 0.5 * (qw * q + qz * p - qx * r)
-    dqz = 0.5 * (qw * r + qx * q - qy * p)
-    # Euler's equations with principal inertia: J w_dot = M - w x J w - c w.
-    ixx, iyy, izz, cw = c.ixx, c.iyy, c.izz, c.cw
-    dp = (mx - (izz - iyy) * q * r - cw * p) * c.inv_ixx
-    dq = (my - (ixx - izz) * r * p - cw * q) * c.inv_iyy
-    dr = (mz - (iyy - ixx) * p * q - cw * r) * c.inv_izz
-    it = c.inv_tau
-    return [
-        vx, vy, vz, ax, ay, az, dqw, dqx, dqy, dqz, dp, dq, dr,
-        (u[0] - w0) * it, (u[1] - w1) * it, (u[2] - w2) * it,
-        (u[3] - w3) * it, (u[4] - w4) * it, (u[5] - w5) * it,
-    ]  # fmt: skip
+    tm = thrust * inv_m
+    return (
+        vx, vy, vz,
+        -tm * 2.0 * (qx * qz + qw * qy) - cd * vx,
+        -tm * 2.0 * (qy * qz - qw * qx) - cd * vy,
+        GRAVITY_MPS2 - tm * (1.0 - 2.0 * (qx * qx + qy * qy)) - cd * vz,
+        # q_dot = q (x) (0, omega) / 2, body rates.
+        -0.5 * (qx * p + qy * q + qz * r),
+        0.5 * (qw * p + qy * r - qz * q),
+        0.5 * (qw * q + qz * p - qx * r),
+        0.5 * (qw * r + qx * q - qy * p),
+        # Euler's equations with principal inertia: J w_dot = M - w x J w - c w.
+        (mx - (izz - iyy) * q * r - cw * p) * inv_ixx,
+        (my - (ixx - izz) * r * p - cw * q) * inv_iyy,
+        (mz - (iyy - ixx) * p * q - cw * r) * inv_izz,
+        (u0 - w0) * it, (u1 - w1) * it, (u2 - w2) * it,
+        (u3 - w3) * it, (u4 - w4) * it, (u5 - w5) * it,
+    )  # fmt: skip
 
 
 def _clip_u(u: list[float], c: _Consts) -> list[float]:
@@ -254,10 +283,11 @@ def _clip_u(u: list[float], c: _Consts) -> list[float]:
 def _rk4(x: list[float], u: list[float], dt: float, c: _Consts) -> list[float]:
     """One RK4 step on floats with the rotor command held over the step."""
     h2 = 0.5 * dt
-    k1 = _deriv(x, u, c)
-    k2 = _deriv([a + h2 * b for a, b in zip(x, k1, strict=True)], u, c)
-    k3 = _deriv([a + h2 * b for a, b in zip(x, k2, strict=True)], u, c)
-    k4 = _deriv([a + dt * b for a, b in zip(x, k3, strict=True)], u, c)
+    flat = c.flat
+    k1 = _stage_deriv(x, None, 0.0, u, flat)
+    k2 = _stage_deriv(x, k1, h2, u, flat)
+    k3 = _stage_deriv(x, k2, h2, u, flat)
+    k4 = _stage_deriv(x, k3, dt, u, flat)
     h6 = dt / 6.0
     xn = [
         a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
