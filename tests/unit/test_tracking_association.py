@@ -153,3 +153,24 @@ def test_empty_inputs():
     lost = associate(np.zeros((2, 6, 3)), np.ones(2), np.zeros((2, 3)), np.ones(2, bool), [],
                      np.zeros((0, 3)), np.zeros(0), CUT, GATE)  # fmt: skip
     assert lost.rows == ((), ()) and lost.new_clusters.size == 0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_within_reach_matches_pairwise_decision(seed):
+    """The expanded-distance reach test decides every point as the pairwise
+    formula does, points placed on the reach sphere (rounding ties) included."""
+    from tubeavoid.tracking.association import _within_reach
+
+    rng = np.random.default_rng(seed)
+    samples = rng.uniform(-40.0, 40.0, 3) + np.linspace(0.0, 1.0, 6)[:, None] * rng.normal(size=3)
+    reach = float(rng.uniform(1.0, 5.0))
+    u = rng.normal(size=(4000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    on = samples[rng.integers(0, 6, 4000)] + reach * u  # on a reach sphere, up to rounding
+    off = samples[0] + rng.uniform(-2.0 * reach, 2.0 * reach, (4000, 3))
+    pts = np.vstack([on, off])
+    d = pts[:, None, :] - samples[None, :, :]
+    ref = np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= reach * reach
+    got = _within_reach(pts, samples, reach)
+    assert np.array_equal(got, ref)
+    assert 0 < ref[:4000].sum() < 4000  # the ties fall on both sides

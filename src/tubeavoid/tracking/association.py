@@ -130,6 +130,37 @@ class Association:
         return None
 
 
+_EXPANSION_RTOL = 1e-9
+"""Relative width (of |p|^2 + |s|^2 + reach^2) of the band around reach^2 in
+which the expanded squared distance is not trusted and is recomputed."""
+
+
+def _within_reach(points: np.ndarray, samples: np.ndarray, reach: float) -> np.ndarray:
+    """Rows of ``points`` (N, 3) within ``reach`` of some row of ``samples`` (S, 3).
+
+    Same decision as ``min_s |p - s|^2 <= reach^2`` evaluated pair by pair, at
+    a fraction of the cost: squared distances are expanded as
+    ``|p|^2 - 2 p.s + |s|^2`` (one matrix product), whose rounding error is
+    far below the band around reach^2 inside which rows are recomputed with
+    the pairwise formula.
+    """
+    pp = np.einsum("ij,ij->i", points, points)
+    ss = np.einsum("ij,ij->i", samples, samples)
+    # (S, N) layout: the minimum over samples is then a fast outer-axis reduction.
+    d2 = (-2.0 * samples) @ points.T
+    d2 += ss[:, None]
+    m = d2.min(axis=0)
+    m += pp
+    r2 = reach * reach
+    within = m <= r2
+    band = _EXPANSION_RTOL * (float(pp.max()) + float(ss.max()) + r2)
+    unsure = np.flatnonzero(np.abs(m - r2) <= band)
+    if unsure.size:
+        d = points[unsure][:, None, :] - samples[None, :, :]
+        within[unsure] = np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= r2
+    return within
+
+
 def _greedy(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
     """Greedy one-to-one matching on cost <= gate, cheapest first."""
     if cost.size == 0:
@@ -220,8 +251,7 @@ def associate(
             if dc[a, j] + extents[j] <= reach[a]:
                 claims.setdefault(int(j), []).append((i, None))
                 continue
-            d = clusters[j][:, None, :] - samples[i][None, :, :]
-            within = np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= reach[a] * reach[a]
+            within = _within_reach(clusters[j], samples[i], float(reach[a]))
             if within.any():
                 claims.setdefault(int(j), []).append((i, within))
 

@@ -139,6 +139,7 @@ class TrackManager:
         self._n_prev = 0
         self._last_time: float | None = None
         self._H = kalman.ca_measurement_matrix()
+        self._fq: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._R = kalman.measurement_noise(self.params.measurement_noise_std_m)
 
     @property
@@ -256,6 +257,15 @@ class TrackManager:
             return sph.center, "restart"
         return sph.centroid, "update"
 
+    def _transition(self, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+        """(F, Q) of a step of dt s, cached: scan steps repeat exactly."""
+        fq = self._fq.get(dt)
+        if fq is None:
+            if len(self._fq) > 256:
+                self._fq.clear()
+            fq = self._fq[dt] = (kalman.ca_transition(dt), kalman.ca_process_noise(dt, q))
+        return fq
+
     def _advance(self, tracks: list[_Track], zs: list[np.ndarray] | None, time_s: float) -> None:
         """Predict the tracks to ``time_s`` in one batch, then update with zs if given."""
         if not tracks:
@@ -266,8 +276,9 @@ class TrackManager:
         dts = np.array([time_s - t.state_time_s for t in tracks])
         # Scans are periodic: one (F, Q) per distinct step, broadcast to the tracks.
         steps, which = np.unique(dts, return_inverse=True)
-        F = np.array([kalman.ca_transition(dt) for dt in steps])[which]
-        Q = np.array([kalman.ca_process_noise(dt, q) for dt in steps])[which]
+        fq = [self._transition(float(dt), q) for dt in steps]
+        F = np.array([f for f, _ in fq])[which]
+        Q = np.array([g for _, g in fq])[which]
         x, P = kalman.predict(x, P, F, Q)
         if zs is not None:
             x, P = kalman.update(x, P, np.array(zs), self._H, self._R)

@@ -162,7 +162,9 @@ def _window(
     j_hi = math.ceil((az_c + w) / step_az)
     if j_hi - j_lo + 1 >= n_az:
         return rows, np.arange(n_az)
-    return rows, np.arange(j_lo, j_hi + 1) % n_az
+    # Ascending columns even across azimuth 0: the block's rays are then in
+    # ray-index order (row-major), with no sort needed after the cast.
+    return rows, np.sort(np.arange(j_lo, j_hi + 1) % n_az)
 
 
 def _cast(
