@@ -94,6 +94,24 @@ _DEGENERATE_SPREAD = 1e-10
 points count as coplanar (or collinear) and no sphere is fitted."""
 
 
+_IU, _JU = np.triu_indices(3)
+"""Upper-triangle index pairs of a 3x3 matrix (the six second moments)."""
+_SLICED_GROUPS_MAX = 16
+"""Up to this many groups, per-row group offsets are applied slice by slice
+(rows are sorted by group) rather than through a gathered (N, 3) array."""
+
+
+def _minus_group_rows(P: np.ndarray, rows: np.ndarray, starts: np.ndarray, g: np.ndarray):
+    """P - rows[g] for rows P sorted by group (``starts`` = first row of each)."""
+    if starts.size > _SLICED_GROUPS_MAX:
+        return P - rows[g]
+    out = np.empty_like(P)
+    ends = np.append(starts[1:], P.shape[0])
+    for k in range(starts.size):
+        np.subtract(P[starts[k] : ends[k]], rows[k], out=out[starts[k] : ends[k]])
+    return out
+
+
 def _group(points: np.ndarray, labels: np.ndarray):
     """Sort rows with label >= 0 by label. Returns sorted points, starts, group id per row."""
     keep = np.flatnonzero(labels >= 0)
@@ -102,7 +120,7 @@ def _group(points: np.ndarray, labels: np.ndarray):
     is_start = np.ones(lab.size, dtype=bool)
     is_start[1:] = lab[1:] != lab[:-1]
     starts = np.flatnonzero(is_start)
-    return points[order], starts, np.cumsum(is_start) - 1
+    return points.take(order, axis=0), starts, np.cumsum(is_start) - 1
 
 
 def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
@@ -116,12 +134,12 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
     # Per-group reference point (its first row) keeps the moments well scaled.
     ref = P[starts]
-    q = P - ref[g]
+    q = _minus_group_rows(P, ref, starts, g)
     b = np.einsum("ij,ij->i", q, q)
     # All moments in one reduction: q, the 6 products q_a q_b, q |q|^2, |q|^2, |q|^4.
     mom = np.empty((P.shape[0], 14))
     mom[:, 0:3] = q
-    iu, ju = np.triu_indices(3)
+    iu, ju = _IU, _JU
     for col, (a, c) in enumerate(zip(iu, ju, strict=True), start=3):
         np.multiply(q[:, a], q[:, c], out=mom[:, col])
     np.multiply(q, b[:, None], out=mom[:, 9:12])
@@ -165,7 +183,7 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     )
     s2_res = np.maximum(rss, 0.0) / np.maximum(n - 4.0, 1.0)
     center_std = np.sqrt(np.maximum(s2_res * np.trace(M_inv[:, :3, :3], axis1=1, axis2=2), 0.0))
-    d = P - center[g]
+    d = _minus_group_rows(P, center, starts, g)
     dist = np.sqrt(np.einsum("ij,ij->i", d, d))
     geo = dist - radius[g]
     rms = np.sqrt(np.add.reduceat(geo * geo, starts) / n)

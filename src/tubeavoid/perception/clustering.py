@@ -130,9 +130,9 @@ def _neighbour_cell_pairs(ukey: np.ndarray, stride: tuple[int, int], n_keys: int
         # Zero-initialised (calloc: untouched pages cost nothing); entry = cell + 1.
         table = np.zeros(n_keys, dtype=np.int32)
         table[ukey] = np.arange(1, ukey.size + 1, dtype=np.int32)
-        nb = table[ukey[:, None] + offs[None, :]]
-        a, k = np.nonzero(nb)
-        return a, nb[a, k].astype(np.int64) - 1
+        nb = table[ukey[:, None] + offs[None, :]].ravel()
+        flat = np.flatnonzero(nb)
+        return flat // offs.size, nb[flat].astype(np.int64) - 1
     sa, sb = [], []
     for di, dj, k0, k1 in rows:
         off = di * stride[0] + dj * stride[1]
@@ -150,6 +150,40 @@ def _neighbour_cell_pairs(ukey: np.ndarray, stride: tuple[int, int], n_keys: int
     return np.concatenate(sa), np.concatenate(sb)
 
 
+_FAR_OFFSETS = np.array(
+    [
+        (di, dj, dk)
+        for di in range(-2, 3)
+        for dj in range(-2, 3)
+        for dk in range(-2, 3)
+        if max(abs(di), abs(dj), abs(dk)) == 2
+    ]
+)
+"""Cell offsets two apart on some axis (and at most two on every axis)."""
+
+
+def _far_cell_pairs(ukey: np.ndarray, cells: np.ndarray, comp: np.ndarray, stride):
+    """Pairs (a, b), each once, of occupied cells two apart with a in ``cells``
+    and a, b in different components ``comp``.
+
+    ``ukey`` are the sorted padded keys of the occupied cells (padding 2, so
+    no offset wraps into another row of the key space).
+    """
+    offs = _FAR_OFFSETS @ np.array([stride[0], stride[1], 1])
+    want = ukey[cells][:, None] + offs[None, :]
+    idx = np.minimum(np.searchsorted(ukey, want), ukey.size - 1)
+    hit = ukey[idx] == want
+    a = np.repeat(cells, offs.size).reshape(want.shape)[hit]
+    b = idx[hit]
+    keep = comp[a] != comp[b]
+    a, b = a[keep], b[keep]
+    # A pair with both cells in ``cells`` was found from each side: keep one.
+    in_cells = np.zeros(ukey.size, dtype=bool)
+    in_cells[cells] = True
+    keep = ~in_cells[b] | (a < b)
+    return a[keep], b[keep]
+
+
 def _dense_components(c, cutoff: float, binned, side: float):
     """Point component ids by cell contraction (see module docstring)."""
     ijk, lo, order, skey, starts, stride = binned
@@ -163,8 +197,7 @@ def _dense_components(c, cutoff: float, binned, side: float):
 
     # Representative: the point nearest its cell centre, so that face-adjacent
     # cells of a dense surface pass the cheap test.
-    sijk = ijk[order]
-    dc = sum((cs[k] - (lo[k] + (sijk[:, k] + 0.5) * side)) ** 2 for k in range(3))
+    dc = sum((c[k] - (lo[k] + (ijk[:, k] + 0.5) * side)) ** 2 for k in range(3))[order]
     best = np.minimum.reduceat(dc, starts)
     is_best = dc <= best[cell_sorted]
     cand = np.flatnonzero(is_best)
@@ -172,9 +205,21 @@ def _dense_components(c, cutoff: float, binned, side: float):
     first[1:] = cell_sorted[cand[1:]] != cell_sorted[cand[:-1]]
     rep = cand[first]
 
-    ca, cb = _neighbour_cell_pairs(skey[starts], stride[:2], stride[2], _ROWS_2)
+    # Adjacent cells first (one apart per axis), then cells two apart, which
+    # matter only between different components of the first pass: they are
+    # enumerated from the cells outside its largest component (a dense cap is
+    # mostly one component; rim fragments are the few cells outside).
+    ukey = skey[starts]
+    ca, cb = _neighbour_cell_pairs(ukey, stride[:2], stride[2], _ROWS_1)
     linked = _dist(cs, rep[ca], rep[cb]) <= cutoff
     comp = _components(n_cells, ca[linked], cb[linked])
+    outside = np.flatnonzero(comp != np.argmax(np.bincount(comp, minlength=n_cells)))
+    if outside.size:
+        fa, fb = _far_cell_pairs(ukey, outside, comp, stride[:2])
+        far_linked = _dist(cs, rep[fa], rep[fb]) <= cutoff
+        if far_linked.any():
+            comp = _components(n_cells, comp[fa[far_linked]], comp[fb[far_linked]])[comp]
+        ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
 
     todo = comp[ca] != comp[cb]
     if todo.any():
@@ -190,11 +235,9 @@ def _dense_components(c, cutoff: float, binned, side: float):
         ta, tb = ta[near], tb[near]
         if ta.size:
             found = _cell_pairs_linked(cs, starts, counts, ta, tb, cutoff)
-            comp = _components(
-                n_cells,
-                np.concatenate([ca[linked], ta[found]]),
-                np.concatenate([cb[linked], tb[found]]),
-            )
+            if found.any():
+                # Merge the components so far (ids are node indices) along the new links.
+                comp = _components(n_cells, comp[ta[found]], comp[tb[found]])[comp]
 
     out = np.empty(n, dtype=np.int64)
     out[order] = comp[cell_sorted]
