@@ -162,13 +162,38 @@ _FAR_OFFSETS = np.array(
 """Cell offsets two apart on some axis (and at most two on every axis)."""
 
 
-def _far_cell_pairs(ukey: np.ndarray, cells: np.ndarray, comp: np.ndarray, stride):
+_BOX_FILTER_MAX = 1_000_000
+"""Largest (cells x components) table for the component bounding-box filter."""
+
+
+def _near_other_components(cells: np.ndarray, comp: np.ndarray, cell_ijk: np.ndarray):
+    """The ``cells`` within two cells (per axis) of the cell-index bounding box
+    of a component other than their own: the only ones that can have a
+    partner two apart in another component."""
+    uc, inv = np.unique(comp, return_inverse=True)
+    if uc.size * cells.size > _BOX_FILTER_MAX:
+        return cells
+    o = np.argsort(inv, kind="stable")
+    first = np.flatnonzero(np.concatenate(([True], inv[o][1:] != inv[o][:-1])))
+    box_lo = np.minimum.reduceat(cell_ijk[o], first, axis=0)
+    box_hi = np.maximum.reduceat(cell_ijk[o], first, axis=0)
+    ci = cell_ijk[cells][:, None, :]
+    gap = np.maximum(box_lo[None, :, :] - ci, ci - box_hi[None, :, :]).max(axis=2)
+    gap[np.arange(cells.size), inv[cells]] = 3  # own component: not a partner
+    return cells[(gap <= 2).any(axis=1)]
+
+
+def _far_cell_pairs(
+    ukey: np.ndarray, cells: np.ndarray, comp: np.ndarray, stride, cell_ijk: np.ndarray
+):
     """Pairs (a, b), each once, of occupied cells two apart with a in ``cells``
     and a, b in different components ``comp``.
 
     ``ukey`` are the sorted padded keys of the occupied cells (padding 2, so
-    no offset wraps into another row of the key space).
+    no offset wraps into another row of the key space) and ``cell_ijk`` their
+    integer cell coordinates.
     """
+    cells = _near_other_components(cells, comp, cell_ijk)
     offs = _FAR_OFFSETS @ np.array([stride[0], stride[1], 1])
     want = ukey[cells][:, None] + offs[None, :]
     idx = np.minimum(np.searchsorted(ukey, want), ukey.size - 1)
@@ -215,7 +240,7 @@ def _dense_components(c, cutoff: float, binned, side: float):
     comp = _components(n_cells, ca[linked], cb[linked])
     outside = np.flatnonzero(comp != np.argmax(np.bincount(comp, minlength=n_cells)))
     if outside.size:
-        fa, fb = _far_cell_pairs(ukey, outside, comp, stride[:2])
+        fa, fb = _far_cell_pairs(ukey, outside, comp, stride[:2], ijk[order[starts]])
         far_linked = _dist(cs, rep[fa], rep[fb]) <= cutoff
         if far_linked.any():
             comp = _components(n_cells, comp[fa[far_linked]], comp[fb[far_linked]])[comp]
