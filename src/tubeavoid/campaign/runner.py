@@ -151,10 +151,16 @@ class CampaignConfig:
 
 # ------------------------------------------------------------------ the trial
 def simulate_trial(encounter: Encounter, algorithm: str, seed: int) -> dict[str, Any]:
-    """Fly the encounter with :func:`tubeavoid.sim.simulate`; return its metrics."""
+    """Fly the encounter with :func:`tubeavoid.sim.simulate`; return its metrics.
+
+    The straight flight (``"none"``) skips perception: none of its metrics
+    depends on the tracks, and its flight and scans are the same either way.
+    """
     from tubeavoid.sim import simulate
 
-    result = simulate(encounter.scenario(), algorithm=algorithm, seed=seed)
+    result = simulate(
+        encounter.scenario(), algorithm=algorithm, seed=seed, perception=algorithm != "none"
+    )
     return metrics_from_summary(result.summary())
 
 

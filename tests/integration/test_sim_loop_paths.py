@@ -1,0 +1,66 @@
+"""The loop's fast paths change nothing: the float controller/RK4 path against
+the public functions, and the world-only mode against the full loop."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from tubeavoid.scenario import load_scenario, scenario_from_dict
+from tubeavoid.sim import simulate
+from tubeavoid.vehicle import hover_state, position_control, rk4_step
+
+
+def test_loop_vehicle_path_equals_public_controller_and_rk4():
+    """Obstacle-free 30 m flight: the loop's state at every tick is the one the
+    public position_control + rk4_step give, bit for bit."""
+    scen = scenario_from_dict(
+        {"name": "free", "duration_s": 3.0, "uav": {"position": [0, 0, 0], "goal": [30, 0, 0]}}
+    )
+    res = simulate(scen, "none")
+    p = scen.params
+    x = hover_state(np.zeros(3), math.radians(p.control.yaw_deg), p.vehicle)
+    goal = np.array([30.0, 0.0, 0.0])
+    for k in range(res.t.size):
+        assert np.array_equal(res.state[k], x), f"tick {k}"
+        cmd = position_control(x, goal, p.control, p.vehicle)
+        assert np.array_equal(res.attitude_cmd[k], cmd.attitude_cmd), f"tick {k}"
+        x = rk4_step(x, cmd.rotor_speed_cmd, p.sim.dt_s, p.vehicle)
+    assert res.t.size == int(round(3.0 / p.sim.dt_s)) + 1
+
+
+@pytest.fixture(scope="module")
+def faulty_sim2():
+    """Sim II with range noise, point and scan dropout, latency and clutter."""
+    s = load_scenario("sim2")
+    params = dataclasses.replace(
+        s.params,
+        sensor=dataclasses.replace(s.params.sensor, range_noise_std_m=0.02, dropout_prob=0.1),
+        faults=dataclasses.replace(
+            s.params.faults, scan_dropout_prob=0.1, latency_s=0.1, clutter_points=50
+        ),
+    )
+    return dataclasses.replace(s, params=params)
+
+
+def test_world_only_run_is_the_full_loop_without_tracks(faulty_sim2):
+    full = simulate(faulty_sim2, "none", seed=7)
+    world = simulate(faulty_sim2, "none", seed=7, perception=False)
+    assert np.array_equal(world.state, full.state)
+    assert np.array_equal(world.separation, full.separation)
+    assert np.array_equal(world.scan_points_per_obstacle, full.scan_points_per_obstacle)
+    assert np.array_equal(world.scan_lost, full.scan_lost)
+    assert world.outcome == full.outcome
+    assert world.first_detected_s() == full.first_detected_s()
+    assert all(t is not None for t in world.first_detected_s())
+    assert full.track_id.size > 0 and full.step_t.size > 0
+    assert world.track_id.size == 0 and world.step_t.size == 0
+
+
+@pytest.mark.parametrize("algorithm", ["tube", "cone"])
+def test_world_only_needs_the_straight_flight(algorithm):
+    with pytest.raises(ValueError, match="perception=False"):
+        simulate(load_scenario("sim1"), algorithm, perception=False)
