@@ -162,3 +162,24 @@ def test_rim_fragments_merged_into_their_sphere():
         owners = np.unique(np.concatenate([hit[labels == k] for k in members]))
         assert owners.size == 1
     assert sorted(i for m in merged for i in m) == list(range(n_clusters))
+
+
+def test_gram_and_reduceat_moments_give_the_same_fits(monkeypatch):
+    """Few clusters take the Gram-matrix moments, many the row reduction: on
+    the same scan (three caps, each labelled by the sphere it lies on) both
+    give the same fits to rounding, and the fits recover the true centres."""
+    from tubeavoid.perception import bounding
+
+    centers = np.array([[6.0, 1.0, 3.0], [-4.0, 5.0, -2.0], [2.0, -7.0, 1.0]])
+    radii = np.array([2.9, 1.5, 2.0])
+    pts, hit = scan_spheres(np.zeros(3), centers, radii, res_deg=0.5)
+    labels = hit.astype(np.int64)
+    few = bounding_spheres(pts, labels, 2.0, np.zeros(3))
+    monkeypatch.setattr(bounding, "_SLICED_GROUPS_MAX", 0)
+    many = bounding_spheres(pts, labels, 2.0, np.zeros(3))
+    assert [s.method for s in few] == [s.method for s in many] == ["fit"] * 3
+    for a, b, c, r in zip(few, many, centers, radii, strict=True):
+        assert np.allclose(a.center, b.center, rtol=0.0, atol=1e-10)
+        assert abs(a.fit_radius - b.fit_radius) < 1e-10
+        assert abs(a.radius - b.radius) < 1e-10
+        assert np.allclose(a.center, c, atol=1e-9) and abs(a.fit_radius - r) < 1e-9

@@ -6,6 +6,8 @@ from tubeavoid.perception.bounding import (
     bounding_sphere,
     bounding_spheres,
     fit_sphere,
+    group_by_label,
+    grouped_bounding_spheres,
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
@@ -17,5 +19,7 @@ __all__ = [
     "bounding_spheres",
     "cluster_points",
     "fit_sphere",
+    "group_by_label",
+    "grouped_bounding_spheres",
     "surface_fragment_groups",
 ]

@@ -123,6 +123,42 @@ def _group(points: np.ndarray, labels: np.ndarray):
     return points.take(order, axis=0), starts, np.cumsum(is_start) - 1
 
 
+def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray):
+    """Moments of each group (few groups): one 5x5 Gram matrix A^T A per group
+    with rows A = (q, |q|^2, 1), q = p - ref, by a matrix product."""
+    A = np.empty((P.shape[0], 5))
+    q = A[:, 0:3]
+    ends = np.append(starts[1:], P.shape[0])
+    for k in range(starts.size):
+        np.subtract(P[starts[k] : ends[k]], ref[k], out=q[starts[k] : ends[k]])
+    np.einsum("ij,ij->i", q, q, out=A[:, 3])
+    A[:, 4] = 1.0
+    G = np.empty((starts.size, 5, 5))
+    for k in range(starts.size):
+        Ak = A[starts[k] : ends[k]]
+        np.dot(Ak.T, Ak, out=G[k])
+    return G[:, 0:3, 4], G[:, 0:3, 0:3].copy(), G[:, 0:3, 3], G[:, 3, 4], G[:, 3, 3]
+
+
+def _reduceat_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
+    """Moments of each group (many groups) in one reduceat over the rows."""
+    q = P - ref[g]
+    b = np.einsum("ij,ij->i", q, q)
+    # All moments in one reduction: q, the 6 products q_a q_b, q |q|^2, |q|^2, |q|^4.
+    mom = np.empty((P.shape[0], 14))
+    mom[:, 0:3] = q
+    for col, (a, c) in enumerate(zip(_IU, _JU, strict=True), start=3):
+        np.multiply(q[:, a], q[:, c], out=mom[:, col])
+    np.multiply(q, b[:, None], out=mom[:, 9:12])
+    mom[:, 12] = b
+    np.multiply(b, b, out=mom[:, 13])
+    sums = np.add.reduceat(mom, starts, axis=0)
+    s2 = np.empty((starts.size, 3, 3))
+    s2[:, _IU, _JU] = sums[:, 3:9]
+    s2[:, _JU, _IU] = sums[:, 3:9]
+    return sums[:, 0:3], s2, sums[:, 9:12], sums[:, 12], sums[:, 13]
+
+
 def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     """Batched Kasa fits of the groups of sorted points P.
 
@@ -134,22 +170,10 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
     # Per-group reference point (its first row) keeps the moments well scaled.
     ref = P[starts]
-    q = _minus_group_rows(P, ref, starts, g)
-    b = np.einsum("ij,ij->i", q, q)
-    # All moments in one reduction: q, the 6 products q_a q_b, q |q|^2, |q|^2, |q|^4.
-    mom = np.empty((P.shape[0], 14))
-    mom[:, 0:3] = q
-    iu, ju = _IU, _JU
-    for col, (a, c) in enumerate(zip(iu, ju, strict=True), start=3):
-        np.multiply(q[:, a], q[:, c], out=mom[:, col])
-    np.multiply(q, b[:, None], out=mom[:, 9:12])
-    mom[:, 12] = b
-    np.multiply(b, b, out=mom[:, 13])
-    sums = np.add.reduceat(mom, starts, axis=0)
-    s1, sqb, sb, sbb = sums[:, 0:3], sums[:, 9:12], sums[:, 12], sums[:, 13]
-    s2 = np.empty((starts.size, 3, 3))
-    s2[:, iu, ju] = sums[:, 3:9]
-    s2[:, ju, iu] = sums[:, 3:9]
+    if starts.size <= _SLICED_GROUPS_MAX:
+        s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts)
+    else:
+        s1, s2, sqb, sb, sbb = _reduceat_moments(P, ref, starts, g)
     centroid = ref + s1 / n[:, None]
 
     # Normal equations of |q|^2 = 2 q.c + k in (c, k).
@@ -242,6 +266,73 @@ def bounding_spheres(
     if pts.ndim != 2 or pts.shape[1] != 3 or labels.shape != (pts.shape[0],):
         raise ValueError(f"points (N, 3) and labels (N,) expected, got {pts.shape}, {labels.shape}")
     P, starts, g = _group(pts, labels)
+    return _grouped_spheres(
+        P, starts, g, margin_m, sensor_origin, method,
+        fit_min_points, fit_max_center_std_m, fit_max_rms_m, fit_max_radius_m,
+    )  # fmt: skip
+
+
+def group_by_label(points: np.ndarray, labels: np.ndarray):
+    """Rows of ``points`` (N, 3) sorted by cluster label, rows labelled -1 dropped.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        Finite points, NED world, m.
+    labels : ndarray, shape (N,), int
+        Cluster label per row (0..K-1, every label present), -1 to drop.
+
+    Returns
+    -------
+    P : ndarray, shape (M, 3)
+        The kept rows, stably sorted by label.
+    starts : ndarray, shape (K,)
+        First row of each label in ``P``.
+    g : ndarray, shape (M,)
+        Label of each row of ``P``.
+    """
+    return _group(np.asarray(points, dtype=np.float64), np.asarray(labels))
+
+
+def grouped_bounding_spheres(
+    P: np.ndarray,
+    starts: np.ndarray,
+    g: np.ndarray,
+    margin_m: float = 2.0,
+    sensor_origin: np.ndarray | None = None,
+    method: str = "fit",
+    fit_min_points: int = 10,
+    fit_max_center_std_m: float = 0.05,
+    fit_max_rms_m: float = 0.05,
+    fit_max_radius_m: float = 10.0,
+) -> list[BoundingSphere]:
+    """:func:`bounding_spheres` of points already grouped by :func:`group_by_label`.
+
+    Parameters
+    ----------
+    P, starts, g : ndarray
+        Output of :func:`group_by_label` (NED world, m).
+    margin_m, sensor_origin, method, fit_min_points, fit_max_center_std_m,
+    fit_max_rms_m, fit_max_radius_m
+        As in :func:`bounding_spheres`.
+
+    Returns
+    -------
+    list of BoundingSphere
+        One per group, in label order.
+    """
+    if method not in ("fit", "centroid"):
+        raise ValueError(f"method must be 'fit' or 'centroid', got {method!r}")
+    return _grouped_spheres(
+        P, starts, g, margin_m, sensor_origin, method,
+        fit_min_points, fit_max_center_std_m, fit_max_rms_m, fit_max_radius_m,
+    )  # fmt: skip
+
+
+def _grouped_spheres(
+    P, starts, g, margin_m, sensor_origin, method,
+    fit_min_points, fit_max_center_std_m, fit_max_rms_m, fit_max_radius_m,
+) -> list[BoundingSphere]:  # fmt: skip
     if starts.size == 0:
         return []
     n = np.diff(np.append(starts, P.shape[0]))

@@ -115,8 +115,15 @@ class Association:
         return clusters[j][r]
 
     def points(self, track: int, clusters: list[np.ndarray]) -> np.ndarray:
-        """Points (NED, m) a track takes, shape (N, 3)."""
-        parts = [self.cluster(j, clusters)[r] for j, r in self.rows[track]]
+        """Points (NED, m) a track takes, shape (N, 3); read-only use (may be
+        a view of a cluster's points)."""
+        parts = []
+        for j, r in self.rows[track]:
+            pts = self.cluster(j, clusters)
+            # r is sorted and unique: as long as the cluster, it is all of it.
+            parts.append(pts if r.size == pts.shape[0] else pts[r])
+        if len(parts) == 1:
+            return parts[0]
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
     def whole_cluster(self, track: int, clusters: list[np.ndarray]) -> int | None:

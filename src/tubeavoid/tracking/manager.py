@@ -58,7 +58,8 @@ import numpy as np
 from tubeavoid.params import TrackingParams
 from tubeavoid.perception.bounding import (
     BoundingSphere,
-    bounding_spheres,
+    group_by_label,
+    grouped_bounding_spheres,
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
@@ -162,10 +163,16 @@ class TrackManager:
     def _bound(
         self, pts: np.ndarray, labels: np.ndarray, sensor_origin: np.ndarray | None
     ) -> list[BoundingSphere]:
+        return self._bound_grouped(*group_by_label(pts, labels), sensor_origin)
+
+    def _bound_grouped(
+        self, P: np.ndarray, starts: np.ndarray, g: np.ndarray, sensor_origin: np.ndarray | None
+    ) -> list[BoundingSphere]:
         p = self.params
-        return bounding_spheres(
-            pts,
-            labels,
+        return grouped_bounding_spheres(
+            P,
+            starts,
+            g,
             p.safety_margin_m,
             sensor_origin,
             p.center_estimator,
@@ -191,13 +198,12 @@ class TrackManager:
         if points.shape[0] == 0:
             return [], []
         labels = cluster_points(points, p.cluster_cutoff_m)
-        ok = labels >= 0
-        lab, pts = labels[ok], points[ok]
-        if lab.size == 0:
+        # One sort by label serves the spheres and the per-cluster point sets.
+        P, starts, g = group_by_label(points, labels)
+        if starts.size == 0:
             return [], []
-        spheres = self._bound(pts, lab, sensor_origin)
-        order = np.argsort(lab, kind="stable")
-        groups = np.split(pts[order], np.cumsum(np.bincount(lab))[:-1])
+        spheres = self._bound_grouped(P, starts, g, sensor_origin)
+        groups = np.split(P, starts[1:])
         if p.center_estimator == "fit" and len(groups) > 1:
             merged = surface_fragment_groups(groups, spheres, p.fragment_surface_tol_m)
             if len(merged) < len(groups):
