@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import click
+from click.utils import PacifyFlushWrapper
 
 ALGORITHM_CHOICE = click.Choice(["tube", "cone", "none"])
 
@@ -175,10 +176,22 @@ def _register_campaign_commands() -> None:
 _register_campaign_commands()
 
 
+def _reader_went_away() -> int:
+    """The reader closed our stdout early (``tubeavoid scenarios | head -1``):
+    not an error by shell convention. Point stdout at /dev/null so that the
+    interpreter's final flush stays quiet, and exit 0."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.__stdout__.fileno())
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``tubeavoid`` command; returns the exit code."""
     try:
         cli.main(args=argv, prog_name="tubeavoid", standalone_mode=False)
+        # Flush here, not at interpreter exit, so that a reader that stopped
+        # early (``tubeavoid scenarios | head -1``) is handled below.
+        sys.stdout.flush()
     except click.exceptions.Abort:
         click.echo("tubeavoid: aborted", err=True)
         return 130
@@ -192,7 +205,12 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except BrokenPipeError:
-        return 0
+        return _reader_went_away()
+    except SystemExit as exc:
+        # click's own handling of EPIPE: it wraps stdout and exits with 1.
+        if isinstance(sys.stdout, PacifyFlushWrapper):
+            return _reader_went_away()
+        raise exc
     except Exception as exc:  # noqa: BLE001 - the one place that maps crashes
         if os.environ.get("TUBEAVOID_DEBUG"):
             raise

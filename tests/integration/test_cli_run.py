@@ -132,3 +132,19 @@ def test_help_lists_commands():
     assert proc.returncode == 0
     for cmd in ("run", "demo", "reproduce", "scenarios"):
         assert cmd in proc.stdout
+
+
+@pytest.mark.parametrize("args", [["scenarios"], ["run", "sim1", "--algorithm", "none", "--json"]])
+def test_closed_stdout_is_not_an_error(args):
+    """``tubeavoid scenarios | head -1``: a reader that goes away early gives
+    exit 0 and nothing on stderr (the read end is closed before any write)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tubeavoid", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert err == ""
