@@ -32,7 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from tubeavoid.params import GRAVITY_MPS2, ControllerParams, VehicleParams
-from tubeavoid.vehicle.dynamics import _cached_per_params, _Consts, _consts, _quat_from_euler
+from tubeavoid.vehicle.dynamics import (
+    _cached_per_params,
+    _Consts,
+    _consts,
+    _quat_from_roll_pitch,
+)
 
 __all__ = ["ControlCommand", "position_control"]
 
@@ -72,7 +77,7 @@ class ControlCommand:
 
 class _CtrlConsts:
     __slots__ = ("params", "vmax", "kp", "kv", "tan_tilt", "tilt", "azmax", "kr", "kw", "yaw",
-                 "cy", "sy")  # fmt: skip
+                 "cy", "sy", "cyh", "syh")  # fmt: skip
 
     def __init__(self, ctrl: ControllerParams) -> None:
         if ctrl.cruise_speed_mps <= 0.0 or not 0.0 < ctrl.max_tilt_deg < 90.0:
@@ -90,6 +95,7 @@ class _CtrlConsts:
         self.kw = tuple(float(v) for v in ctrl.rate_gain_per_s)
         self.yaw = math.radians(ctrl.yaw_deg)
         self.cy, self.sy = math.cos(self.yaw), math.sin(self.yaw)
+        self.cyh, self.syh = math.cos(0.5 * self.yaw), math.sin(0.5 * self.yaw)
 
 
 _CTRL: dict[int, _CtrlConsts] = {}
@@ -105,15 +111,23 @@ def _spread(v: list[float]) -> float:
 
 def _allocate(
     thrust: float, mx: float, my: float, mz: float, c: _Consts
-) -> tuple[list[float], bool]:
+) -> tuple[tuple[float, ...], bool]:
     """Squared rotor speeds for (T, M); moments before thrust, yaw last."""
-    b = c.pinv
     lo, hi = c.wmin * c.wmin, c.wmax * c.wmax
-    mom = [r1 * mx + r2 * my + r3 * mz for _, r1, r2, r3 in b]
+    (a0, b0, d0, a1, b1, d1, a2, b2, d2,
+     a3, b3, d3, a4, b4, d4, a5, b5, d5) = c.pinv_moments  # fmt: skip
+    m0 = a0 * mx + b0 * my + d0 * mz
+    m1 = a1 * mx + b1 * my + d1 * mz
+    m2 = a2 * mx + b2 * my + d2 * mz
+    m3 = a3 * mx + b3 * my + d3 * mz
+    m4 = a4 * mx + b4 * my + d4 * mz
+    m5 = a5 * mx + b5 * my + d5 * mz
+    m_lo, m_hi = min(m0, m1, m2, m3, m4, m5), max(m0, m1, m2, m3, m4, m5)
     saturated = False
     room = hi - lo
-    if _spread(mom) > room:
+    if m_hi - m_lo > room:
         saturated = True
+        b = c.pinv
         rp = [r1 * mx + r2 * my for _, r1, r2, _ in b]
         yw = [r3 * mz for _, _, _, r3 in b]
         if _spread(rp) >= room:
@@ -130,15 +144,17 @@ def _allocate(
                 else:
                     s_hi = s
             mom = [a + s_lo * y for a, y in zip(rp, yw, strict=True)]
+        m0, m1, m2, m3, m4, m5 = mom
+        m_lo, m_hi = min(mom), max(mom)
     # A common shift of the squared speeds changes the thrust only (the moment
     # columns of the inverse sum to zero for the symmetric hexagon).
     col = thrust / (6.0 * c.kt)
-    c_lo, c_hi = lo - min(mom), hi - max(mom)
+    c_lo, c_hi = lo - m_lo, hi - m_hi
     if col < c_lo:
         col, saturated = c_lo, True
     elif col > c_hi:
         col, saturated = c_hi, True
-    return [col + a for a in mom], saturated
+    return (col + m0, col + m1, col + m2, col + m3, col + m4, col + m5), saturated
 
 
 def position_control(
@@ -236,7 +252,7 @@ def _control(
     roll_c = -tl if roll_c < -tl else tl if roll_c > tl else roll_c
 
     # Attitude error q_e = conj(q) (x) q_d, in body axes.
-    dw, dx, dy, dz = _quat_from_euler(roll_c, pitch_c, k.yaw)
+    dw, dx, dy, dz = _quat_from_roll_pitch(roll_c, pitch_c, k.cyh, k.syh)
     ew = qw * dw + qx * dx + qy * dy + qz * dz
     ex = qw * dx - qx * dw - qy * dz + qz * dy
     ey = qw * dy + qx * dz - qy * dw - qz * dx
@@ -252,8 +268,13 @@ def _control(
     mz = izz * alz + (iyy - ixx) * p * q + cw * r
 
     sq, saturated = _allocate(thrust, mx, my, mz, c)
-    sq = [v if v > 0.0 else 0.0 for v in sq]
-    w = [math.sqrt(v) for v in sq]
+    s0, s1, s2, s3, s4, s5 = sq
+    sq = [
+        s0 if s0 > 0.0 else 0.0, s1 if s1 > 0.0 else 0.0, s2 if s2 > 0.0 else 0.0,
+        s3 if s3 > 0.0 else 0.0, s4 if s4 > 0.0 else 0.0, s5 if s5 > 0.0 else 0.0,
+    ]  # fmt: skip
+    sqrt = math.sqrt
+    w = [sqrt(sq[0]), sqrt(sq[1]), sqrt(sq[2]), sqrt(sq[3]), sqrt(sq[4]), sqrt(sq[5])]
     if saturated:
         # Report what the clipped rotors actually produce.
         s0, s1, s2, s3, s4, s5 = sq

@@ -166,6 +166,7 @@ class _Consts:
         "wmin",
         "wmax",
         "pinv",
+        "pinv_moments",
         "flat",
     )
 
@@ -190,6 +191,8 @@ class _Consts:
         self.wmin = p.rotor_speed_min_radps
         self.wmax = p.rotor_speed_max_radps
         self.pinv = tuple(tuple(r) for r in np.linalg.pinv(a).tolist())
+        # The moment columns of the inverse, row by row (rotor 0 first).
+        self.pinv_moments = tuple(v for row in self.pinv for v in row[1:4])
         # Everything the float kernel needs, in the order it unpacks them.
         self.flat = (
             self.kt, self.inv_m, self.cd_m, self.ixx, self.iyy, self.izz,
@@ -373,9 +376,16 @@ def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def _quat_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    return _quat_from_roll_pitch(roll, pitch, math.cos(0.5 * yaw), math.sin(0.5 * yaw))
+
+
+def _quat_from_roll_pitch(
+    roll: float, pitch: float, cy: float, sy: float
+) -> tuple[float, float, float, float]:
+    """Z-Y-X quaternion with the yaw's half-angle cosine and sine given (the
+    controller holds yaw, so it computes them once)."""
     cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
     cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
     return (
         cr * cp * cy + sr * sp * sy,
         sr * cp * cy - cr * sp * sy,

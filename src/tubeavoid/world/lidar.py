@@ -45,6 +45,7 @@ in range; duplicates from overlapping windows are removed. The result is exactly
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
@@ -176,11 +177,13 @@ def _cast(
     rad: np.ndarray,
     range_m: float,
     cos_inc_min: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[Callable[[], np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
     """Nearest hit of every ray in a rows x cols block, kept if it returns.
 
-    Returns the flat ray ids, ranges (m), sphere indices and unit directions
-    (NED) of the rays whose nearest hit is within range and not too grazing.
+    Returns a function giving the flat ray ids (needed only to merge
+    overlapping blocks), and the ranges (m), sphere indices and unit
+    directions (NED) of the rays whose nearest hit is within range and not
+    too grazing.
     """
     _, _, cos_az, sin_az, cos_el, sin_el = grid
     n_az, n_el = cos_az.size, cos_el.size
@@ -218,7 +221,7 @@ def _cast(
         best_m[better] = m
     if best_t is None:
         empty = np.zeros(0, dtype=np.int64)
-        return empty, np.zeros(0), empty, np.zeros((0, 3))
+        return (lambda: empty), np.zeros(0), empty, np.zeros((0, 3))
     # A grazing hit still occludes what lies behind it; it only fails to return.
     best_ret &= best_t <= range_m
     if rows[0] == 0:
@@ -238,7 +241,7 @@ def _cast(
         hit_m = np.full(flat.size, first_m, dtype=np.int64)
     else:
         hit_m = best_m.ravel().take(flat)
-    return rows.take(ii) * n_az + cols.take(jj), best_t.ravel().take(flat), hit_m, dirs
+    return (lambda: rows.take(ii) * n_az + cols.take(jj)), best_t.ravel().take(flat), hit_m, dirs
 
 
 def lidar_scan(
@@ -342,7 +345,7 @@ def lidar_scan(
             # One window without azimuth wrap: already unique and in ray order.
             t, m, d = t_l[0], active[m_l[0]], d_l[0]
         else:
-            ids = np.concatenate(ids_l)
+            ids = np.concatenate([ray_ids() for ray_ids in ids_l])
             # Overlapping windows cast some rays twice; one return per ray, in ray order.
             _, first = np.unique(ids, return_index=True)
             t = np.concatenate(t_l)[first]
@@ -363,5 +366,7 @@ def lidar_scan(
         keep = kept if keep is None else keep & kept
     if keep is not None:
         t, m, d = t[keep], m[keep], d[keep]
-    points = o + t[:, None] * d
+    # In place (d is this scan's own array): points = o + t d.
+    points = np.multiply(d, t[:, None], out=d)
+    points += o
     return Scan(time_s=float(time_s), origin=o.copy(), points=points, hit_index=m.astype(np.int64))
