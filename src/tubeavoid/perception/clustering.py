@@ -177,8 +177,13 @@ def _near_other_components(cells: np.ndarray, comp: np.ndarray, cell_ijk: np.nda
     first = np.flatnonzero(np.concatenate(([True], inv[o][1:] != inv[o][:-1])))
     box_lo = np.minimum.reduceat(cell_ijk[o], first, axis=0)
     box_hi = np.maximum.reduceat(cell_ijk[o], first, axis=0)
-    ci = cell_ijk[cells][:, None, :]
-    gap = np.maximum(box_lo[None, :, :] - ci, ci - box_hi[None, :, :]).max(axis=2)
+    ci = cell_ijk[cells]
+    # Chebyshev gap (in cells) from each cell to each component's box.
+    gap = None
+    for k in range(3):
+        c = ci[:, k : k + 1]
+        g_k = np.maximum(box_lo[None, :, k] - c, c - box_hi[None, :, k])
+        gap = g_k if gap is None else np.maximum(gap, g_k, out=gap)
     gap[np.arange(cells.size), inv[cells]] = 3  # own component: not a partner
     return cells[(gap <= 2).any(axis=1)]
 
