@@ -193,3 +193,23 @@ def test_chain_links_distant_ends():
     assert np.all(cluster_points(x, CUT) == 0)
     x[50:, 0] += 0.11  # one gap of 0.41 m splits it in two
     assert np.array_equal(np.unique(cluster_points(x, CUT)), [0, 1])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_dense_blobs_two_cells_apart_match_scipy(seed):
+    """Dense blobs whose surface gaps (0.30 to 0.50 m) span one to two cells:
+    links between components two cells apart (found from outside the largest
+    component, after the component-box filter) decide the partition."""
+    rng = np.random.default_rng(seed)
+    centres = [np.zeros(3)]
+    while len(centres) < 5:
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        c = centres[rng.integers(len(centres))] + d * (0.6 + rng.uniform(0.30, 0.50))
+        if all(np.linalg.norm(c - o) > 0.9 for o in centres):
+            centres.append(c)
+    u = rng.normal(size=(2500, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    x = np.array(centres)[rng.integers(0, 5, 2500)] + 0.3 * u * rng.uniform(0, 1, (2500, 1))
+    labels = cluster_points(x, CUT)
+    assert same_partition(labels, scipy_labels(x, CUT))
