@@ -7,7 +7,6 @@ from tubeavoid.perception.bounding import (
     bounding_spheres,
     fit_sphere,
     group_by_label,
-    grouped_bounding_spheres,
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
@@ -20,6 +19,5 @@ __all__ = [
     "cluster_points",
     "fit_sphere",
     "group_by_label",
-    "grouped_bounding_spheres",
     "surface_fragment_groups",
 ]

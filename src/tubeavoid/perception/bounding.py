@@ -294,45 +294,12 @@ def group_by_label(points: np.ndarray, labels: np.ndarray):
     return _group(np.asarray(points, dtype=np.float64), np.asarray(labels))
 
 
-def grouped_bounding_spheres(
-    P: np.ndarray,
-    starts: np.ndarray,
-    g: np.ndarray,
-    margin_m: float = 2.0,
-    sensor_origin: np.ndarray | None = None,
-    method: str = "fit",
-    fit_min_points: int = 10,
-    fit_max_center_std_m: float = 0.05,
-    fit_max_rms_m: float = 0.05,
-    fit_max_radius_m: float = 10.0,
-) -> list[BoundingSphere]:
-    """:func:`bounding_spheres` of points already grouped by :func:`group_by_label`.
-
-    Parameters
-    ----------
-    P, starts, g : ndarray
-        Output of :func:`group_by_label` (NED world, m).
-    margin_m, sensor_origin, method, fit_min_points, fit_max_center_std_m,
-    fit_max_rms_m, fit_max_radius_m
-        As in :func:`bounding_spheres`.
-
-    Returns
-    -------
-    list of BoundingSphere
-        One per group, in label order.
-    """
-    if method not in ("fit", "centroid"):
-        raise ValueError(f"method must be 'fit' or 'centroid', got {method!r}")
-    return _grouped_spheres(
-        P, starts, g, margin_m, sensor_origin, method,
-        fit_min_points, fit_max_center_std_m, fit_max_rms_m, fit_max_radius_m,
-    )  # fmt: skip
-
-
 def _grouped_spheres(
     P, starts, g, margin_m, sensor_origin, method,
     fit_min_points, fit_max_center_std_m, fit_max_rms_m, fit_max_radius_m,
 ) -> list[BoundingSphere]:  # fmt: skip
+    """:func:`bounding_spheres` of points already grouped by :func:`group_by_label`
+    (validated arguments, positional)."""
     if starts.size == 0:
         return []
     n = np.diff(np.append(starts, P.shape[0]))

@@ -58,8 +58,8 @@ import numpy as np
 from tubeavoid.params import TrackingParams
 from tubeavoid.perception.bounding import (
     BoundingSphere,
+    _grouped_spheres,
     group_by_label,
-    grouped_bounding_spheres,
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
@@ -169,7 +169,7 @@ class TrackManager:
         self, P: np.ndarray, starts: np.ndarray, g: np.ndarray, sensor_origin: np.ndarray | None
     ) -> list[BoundingSphere]:
         p = self.params
-        return grouped_bounding_spheres(
+        return _grouped_spheres(
             P,
             starts,
             g,
