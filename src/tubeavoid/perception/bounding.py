@@ -124,19 +124,20 @@ def _group(points: np.ndarray, labels: np.ndarray):
 
 
 def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray):
-    """Moments of each group (few groups): one 5x5 Gram matrix A^T A per group
-    with rows A = (q, |q|^2, 1), q = p - ref, by a matrix product."""
-    A = np.empty((P.shape[0], 5))
-    q = A[:, 0:3]
+    """Moments of each group (few groups): one 5x5 Gram matrix A A^T per group
+    with columns A = (q, |q|^2, 1), q = p - ref, by a matrix product. A is
+    laid out (5, N), contiguous per moment, for fast row operations."""
+    A = np.empty((5, P.shape[0]))
+    q = A[0:3]
     ends = np.append(starts[1:], P.shape[0])
     for k in range(starts.size):
-        np.subtract(P[starts[k] : ends[k]], ref[k], out=q[starts[k] : ends[k]])
-    np.einsum("ij,ij->i", q, q, out=A[:, 3])
-    A[:, 4] = 1.0
+        np.subtract(P[starts[k] : ends[k]].T, ref[k][:, None], out=q[:, starts[k] : ends[k]])
+    np.einsum("ij,ij->j", q, q, out=A[3])
+    A[4] = 1.0
     G = np.empty((starts.size, 5, 5))
     for k in range(starts.size):
-        Ak = A[starts[k] : ends[k]]
-        np.dot(Ak.T, Ak, out=G[k])
+        Ak = A[:, starts[k] : ends[k]]
+        np.dot(Ak, Ak.T, out=G[k])
     return G[:, 0:3, 4], G[:, 0:3, 0:3].copy(), G[:, 0:3, 3], G[:, 3, 4], G[:, 3, 3]
 
 
