@@ -182,11 +182,13 @@ def _reader_went_away() -> int:
     interpreter's final flush stays quiet, and exit 0."""
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, sys.__stdout__.fileno())
+    os.close(devnull)
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``tubeavoid`` command; returns the exit code."""
+    stdout_wrapped_before = isinstance(sys.stdout, PacifyFlushWrapper)
     try:
         cli.main(args=argv, prog_name="tubeavoid", standalone_mode=False)
         # Flush here, not at interpreter exit, so that a reader that stopped
@@ -206,11 +208,11 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
     except BrokenPipeError:
         return _reader_went_away()
-    except SystemExit as exc:
-        # click's own handling of EPIPE: it wraps stdout and exits with 1.
-        if isinstance(sys.stdout, PacifyFlushWrapper):
+    except SystemExit:
+        # click's own handling of EPIPE: it wraps stdout (in this call) and exits with 1.
+        if not stdout_wrapped_before and isinstance(sys.stdout, PacifyFlushWrapper):
             return _reader_went_away()
-        raise exc
+        raise
     except Exception as exc:  # noqa: BLE001 - the one place that maps crashes
         if os.environ.get("TUBEAVOID_DEBUG"):
             raise

@@ -174,3 +174,10 @@ def test_within_reach_matches_pairwise_decision(seed):
     got = _within_reach(pts, samples, reach)
     assert np.array_equal(got, ref)
     assert 0 < ref[:4000].sum() < 4000  # the ties fall on both sides
+
+
+def test_within_reach_of_no_points_is_empty():
+    from tubeavoid.tracking.association import _within_reach
+
+    got = _within_reach(np.zeros((0, 3)), np.zeros((6, 3)), 1.0)
+    assert got.shape == (0,) and got.dtype == bool

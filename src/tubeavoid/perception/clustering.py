@@ -65,7 +65,6 @@ def _half_rows(reach: int) -> list[tuple[int, int, int, int]]:
 
 
 _ROWS_1 = _half_rows(1)
-_ROWS_2 = _half_rows(2)
 
 
 def _dist(c: tuple[np.ndarray, np.ndarray, np.ndarray], ia: np.ndarray, ib: np.ndarray):

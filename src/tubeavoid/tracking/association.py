@@ -151,6 +151,8 @@ def _within_reach(points: np.ndarray, samples: np.ndarray, reach: float) -> np.n
     far below the band around reach^2 inside which rows are recomputed with
     the pairwise formula.
     """
+    if points.shape[0] == 0 or samples.shape[0] == 0:
+        return np.zeros(points.shape[0], dtype=bool)
     pp = np.einsum("ij,ij->i", points, points)
     ss = np.einsum("ij,ij->i", samples, samples)
     # (S, N) layout: the minimum over samples is then a fast outer-axis reduction.

@@ -140,7 +140,7 @@ class TrackManager:
         self._n_prev = 0
         self._last_time: float | None = None
         self._H = kalman.ca_measurement_matrix()
-        self._fq: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._fq: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
         self._R = kalman.measurement_noise(self.params.measurement_noise_std_m)
 
     @property
@@ -264,12 +264,12 @@ class TrackManager:
         return sph.centroid, "update"
 
     def _transition(self, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
-        """(F, Q) of a step of dt s, cached: scan steps repeat exactly."""
-        fq = self._fq.get(dt)
+        """(F, Q) of a step of dt s with jerk noise q, cached: scan steps repeat exactly."""
+        fq = self._fq.get((dt, q))
         if fq is None:
             if len(self._fq) > 256:
                 self._fq.clear()
-            fq = self._fq[dt] = (kalman.ca_transition(dt), kalman.ca_process_noise(dt, q))
+            fq = self._fq[dt, q] = (kalman.ca_transition(dt), kalman.ca_process_noise(dt, q))
         return fq
 
     def _advance(self, tracks: list[_Track], zs: list[np.ndarray] | None, time_s: float) -> None:
