@@ -98,40 +98,37 @@ _IU, _JU = np.triu_indices(3)
 """Upper-triangle index pairs of a 3x3 matrix (the six second moments)."""
 _SLICED_GROUPS_MAX = 16
 """Up to this many groups, per-row group offsets are applied slice by slice
-(rows are sorted by group) rather than through a gathered (N, 3) array."""
+(rows are sorted by group) rather than through a gathered (N, 3) array, and
+the fit moments come from per-group Gram matrices rather than one reduceat."""
 
 
-def _minus_group_rows(P: np.ndarray, rows: np.ndarray, starts: np.ndarray, g: np.ndarray):
-    """P - rows[g] for rows P sorted by group (``starts`` = first row of each)."""
+def _minus_group_rows(
+    P: np.ndarray,
+    rows: np.ndarray,
+    starts: np.ndarray,
+    g: np.ndarray,
+    out: np.ndarray | None = None,
+):
+    """P - rows[g] for rows P sorted by group (``starts`` = first row of each),
+    into ``out`` (any (N, 3) view) if given."""
+    if out is None:
+        out = np.empty_like(P)
     if starts.size > _SLICED_GROUPS_MAX:
-        return P - rows[g]
-    out = np.empty_like(P)
+        return np.subtract(P, rows[g], out=out)
     ends = np.append(starts[1:], P.shape[0])
     for k in range(starts.size):
         np.subtract(P[starts[k] : ends[k]], rows[k], out=out[starts[k] : ends[k]])
     return out
 
 
-def _group(points: np.ndarray, labels: np.ndarray):
-    """Sort rows with label >= 0 by label. Returns sorted points, starts, group id per row."""
-    keep = np.flatnonzero(labels >= 0)
-    order = keep[np.argsort(labels[keep], kind="stable")]
-    lab = labels[order]
-    is_start = np.ones(lab.size, dtype=bool)
-    is_start[1:] = lab[1:] != lab[:-1]
-    starts = np.flatnonzero(is_start)
-    return points.take(order, axis=0), starts, np.cumsum(is_start) - 1
-
-
-def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray):
+def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
     """Moments of each group (few groups): one 5x5 Gram matrix A A^T per group
     with columns A = (q, |q|^2, 1), q = p - ref, by a matrix product. A is
     laid out (5, N), contiguous per moment, for fast row operations."""
     A = np.empty((5, P.shape[0]))
     q = A[0:3]
+    _minus_group_rows(P, ref, starts, g, out=q.T)
     ends = np.append(starts[1:], P.shape[0])
-    for k in range(starts.size):
-        np.subtract(P[starts[k] : ends[k]].T, ref[k][:, None], out=q[:, starts[k] : ends[k]])
     np.einsum("ij,ij->j", q, q, out=A[3])
     A[4] = 1.0
     G = np.empty((starts.size, 5, 5))
@@ -172,7 +169,7 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     # Per-group reference point (its first row) keeps the moments well scaled.
     ref = P[starts]
     if starts.size <= _SLICED_GROUPS_MAX:
-        s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts)
+        s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts, g)
     else:
         s1, s2, sqb, sb, sbb = _reduceat_moments(P, ref, starts, g)
     centroid = ref + s1 / n[:, None]
@@ -266,7 +263,7 @@ def bounding_spheres(
     labels = np.asarray(labels)
     if pts.ndim != 2 or pts.shape[1] != 3 or labels.shape != (pts.shape[0],):
         raise ValueError(f"points (N, 3) and labels (N,) expected, got {pts.shape}, {labels.shape}")
-    P, starts, g = _group(pts, labels)
+    P, starts, g = group_by_label(pts, labels)
     return _grouped_spheres(
         P, starts, g, margin_m, sensor_origin, method,
         fit_min_points, fit_max_center_std_m, fit_max_rms_m, fit_max_radius_m,
@@ -292,7 +289,14 @@ def group_by_label(points: np.ndarray, labels: np.ndarray):
     g : ndarray, shape (M,)
         Label of each row of ``P``.
     """
-    return _group(np.asarray(points, dtype=np.float64), np.asarray(labels))
+    points, labels = np.asarray(points, dtype=np.float64), np.asarray(labels)
+    keep = np.flatnonzero(labels >= 0)
+    order = keep[np.argsort(labels[keep], kind="stable")]
+    lab = labels[order]
+    is_start = np.ones(lab.size, dtype=bool)
+    is_start[1:] = lab[1:] != lab[:-1]
+    starts = np.flatnonzero(is_start)
+    return points.take(order, axis=0), starts, np.cumsum(is_start) - 1
 
 
 def _grouped_spheres(
@@ -402,7 +406,7 @@ def fit_sphere(points: np.ndarray) -> SphereFit | None:
         raise ValueError(f"points must have shape (N, 3), got {p.shape}")
     if p.shape[0] < 5:
         return None
-    P, starts, g = _group(p, np.zeros(p.shape[0], dtype=np.int64))
+    P, starts, g = group_by_label(p, np.zeros(p.shape[0], dtype=np.int64))
     valid, center, radius, rms, std, _, _ = _fit_groups(P, starts, g)
     if not valid[0]:
         return None

@@ -36,7 +36,6 @@ from tubeavoid.types import GuidanceDecision, ObstacleEstimate, Scan, TrackerOut
 from tubeavoid.vehicle.control import _control, _ctrl_consts
 from tubeavoid.vehicle.dynamics import _clip_u, _consts, _rk4, hover_state
 from tubeavoid.world.lidar import lidar_scan
-from tubeavoid.world.obstacles import obstacle_positions
 
 ALGORITHMS = ("tube", "cone", "none")
 
@@ -187,7 +186,7 @@ def simulate(
     tr_rows: list[tuple] = []
     dec_rows: list[tuple] = []
     est_rows: list[tuple] = []
-    pending: deque[tuple[int, Scan]] = deque()
+    pending: deque[tuple[int, int, Scan]] = deque()  # (delivery tick, scan tick, scan)
 
     xl = hover_state(np.asarray(scenario.uav_position, float), math.radians(ctrl.yaw_deg), veh)
     xl = xl.tolist()
@@ -243,16 +242,16 @@ def simulate(
                         np.concatenate([scan.hit_index, -np.ones(len(extra), dtype=int)]),
                     )
                 if perception:
-                    pending.append((k + latency_ticks, scan))
+                    pending.append((k + latency_ticks, k, scan))
 
         while pending and pending[0][0] <= k:
-            _, delivered = pending.popleft()
+            _, k_scan, delivered = pending.popleft()
             latest = tracker.step(delivered.time_s, delivered.points, delivered.origin)
             si = len(step_t)
             step_t.append(delivered.time_s)
             step_case.append(latest.cl_case)
             step_ncl.append(latest.n_clusters)
-            truth_c = obstacle_positions(obstacles, delivered.time_s) if n_obs else None
+            truth_c = centers_all[k_scan]
             for tr in latest.tracks:
                 if n_obs:
                     truth = int(np.argmin(np.linalg.norm(truth_c - tr.x[0:3], axis=1)))

@@ -45,7 +45,6 @@ in range; duplicates from overlapping windows are removed. The result is exactly
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
@@ -177,11 +176,12 @@ def _cast(
     rad: np.ndarray,
     range_m: float,
     cos_inc_min: float,
-) -> tuple[Callable[[], np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
+    with_ids: bool,
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, np.ndarray]:
     """Nearest hit of every ray in a rows x cols block, kept if it returns.
 
-    Returns a function giving the flat ray ids (needed only to merge
-    overlapping blocks), and the ranges (m), sphere indices and unit
+    Returns the flat ray ids (if ``with_ids``: needed only to merge
+    overlapping blocks, else None), ranges (m), sphere indices and unit
     directions (NED) of the rays whose nearest hit is within range and not
     too grazing.
     """
@@ -221,7 +221,7 @@ def _cast(
         best_m[better] = m
     if best_t is None:
         empty = np.zeros(0, dtype=np.int64)
-        return (lambda: empty), np.zeros(0), empty, np.zeros((0, 3))
+        return (empty if with_ids else None), np.zeros(0), empty, np.zeros((0, 3))
     # A grazing hit still occludes what lies behind it; it only fails to return.
     best_ret &= best_t <= range_m
     if rows[0] == 0:
@@ -241,7 +241,8 @@ def _cast(
         hit_m = np.full(flat.size, first_m, dtype=np.int64)
     else:
         hit_m = best_m.ravel().take(flat)
-    return (lambda: rows.take(ii) * n_az + cols.take(jj)), best_t.ravel().take(flat), hit_m, dirs
+    ids = rows.take(ii) * n_az + cols.take(jj) if with_ids else None
+    return ids, best_t.ravel().take(flat), hit_m, dirs
 
 
 def lidar_scan(
@@ -334,18 +335,19 @@ def lidar_scan(
             ]
         else:
             blocks = [(np.arange(n_el), np.arange(n_az))]
+        merge = len(blocks) > 1
         for rows, cols in blocks:
-            ids, t, m, d = _cast(rows, cols, grid, rel_a, c2_a, rad_a, range_m, cos_inc)
+            ids, t, m, d = _cast(rows, cols, grid, rel_a, c2_a, rad_a, range_m, cos_inc, merge)
             ids_l.append(ids)
             t_l.append(t)
             m_l.append(m)
             d_l.append(d)
     if ids_l:
-        if len(blocks) == 1 and blocks[0][1][0] <= blocks[0][1][-1]:
-            # One window without azimuth wrap: already unique and in ray order.
+        if len(blocks) == 1:
+            # One block (columns ascending, see _window): unique and in ray order.
             t, m, d = t_l[0], active[m_l[0]], d_l[0]
         else:
-            ids = np.concatenate([ray_ids() for ray_ids in ids_l])
+            ids = np.concatenate(ids_l)
             # Overlapping windows cast some rays twice; one return per ray, in ray order.
             _, first = np.unique(ids, return_index=True)
             t = np.concatenate(t_l)[first]
