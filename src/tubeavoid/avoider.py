@@ -1,11 +1,17 @@
-"""Embedding API: LiDAR points in, position setpoint out, no simulator attached.
+"""The onboard pipeline: LiDAR points in, position setpoint out, no simulator attached.
 
-:class:`Avoider` chains the paper's Table 2 for one vehicle: clustering and
-cluster-to-track association (:class:`tubeavoid.tracking.TrackManager`, the
-only state), the convergence gate, the constant-acceleration prediction of
-each usable track to the decision time, and the guidance (bounding tube,
-collision cone, or none). It is exactly what the simulation loop does at each
-sensor step, so a vehicle running it behaves like the simulated one::
+:class:`Avoider` is the system a vehicle imports; the simulator only flies it
+(:func:`tubeavoid.sim.simulate` calls :meth:`Avoider.step` at every scan). Its
+stages, each a plain call on named data::
+
+    points (N, 3) NED
+      -> perception   tubeavoid.perception.perceive      clusters, bounding spheres
+      -> tracking     tubeavoid.tracking.TrackManager    CL1..CL6, Kalman filters
+      -> prediction   estimates_at                       usable tracks at the decision time (eq. 2)
+      -> guidance     tubeavoid.guidance.registry        tube | cone | ... | none
+      -> setpoint     setpoint_for                       aiming point, or the goal
+
+Usage::
 
     from tubeavoid.avoider import Avoider
     avoider = Avoider()                        # paper defaults, bounding tube
@@ -13,20 +19,31 @@ sensor step, so a vehicle running it behaves like the simulated one::
     send_position_setpoint(out.setpoint)       # NED, m
 
 Call :meth:`Avoider.step` once per scan (20 Hz in the paper) with the scan's
-points in the NED world frame.
+points in the NED world frame. The tracker is the only state; a call that
+raises leaves it exactly as it was. This module imports no simulator, vehicle,
+CLI or plotting code.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from tubeavoid.guidance.prediction import as_vector3
+from tubeavoid.guidance.prediction import (
+    as_vector3,
+    predict_obstacle_position,
+    predict_obstacle_velocity,
+)
+from tubeavoid.guidance.registry import DEFAULT_ALGORITHM, get_law
 from tubeavoid.params import AllParams
-from tubeavoid.sim.loop import estimates_from_tracks, guidance_function, setpoint_for
-from tubeavoid.tracking import TrackManager
+from tubeavoid.perception.pipeline import perceive
+from tubeavoid.tracking.manager import TrackManager
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate, TrackerOutput
+
+__all__ = ["Avoider", "AvoiderOutput", "estimates_at", "setpoint_for"]
 
 
 @dataclass(frozen=True)
@@ -40,82 +57,204 @@ class AvoiderOutput:
         point while avoiding, else the goal.
     decision : GuidanceDecision or None
         The guidance decision (None for algorithm "none").
-    tracks : TrackerOutput
-        Tracks after this scan (CL case, ids, Kalman states, r_s).
+    tracks : TrackerOutput or None
+        The latest tracker output (CL case, ids, Kalman states, r_s): this
+        step's scan, or the last scan before it when this step had none; None
+        before the first scan.
     estimates : tuple of ObstacleEstimate
         The usable tracks as given to guidance, propagated to ``time_s``.
     track_ids : tuple of int
         Track id of each estimate.
+    observed : bool
+        This step processed a scan (``points`` was not None).
+    n_dropped_points : int
+        Non-finite point rows dropped from this step's scan (sensors report
+        NaN for "no return").
     """
 
     setpoint: np.ndarray
     decision: GuidanceDecision | None
-    tracks: TrackerOutput
+    tracks: TrackerOutput | None
     estimates: tuple[ObstacleEstimate, ...]
     track_ids: tuple[int, ...]
+    observed: bool = True
+    n_dropped_points: int = 0
+
+
+def estimates_at(
+    tracker_out: TrackerOutput | None, now_s: float
+) -> tuple[list[ObstacleEstimate], list[int]]:
+    """Usable tracks as guidance inputs, propagated to ``now_s`` (eqs. 2 and 7).
+
+    Parameters
+    ----------
+    tracker_out : TrackerOutput or None
+        Latest tracker output (its ``time_s`` is the scan time); None: no
+        scan yet, no estimates.
+    now_s : float
+        Decision time, s.
+
+    Returns
+    -------
+    estimates : list of ObstacleEstimate
+        NED, SI; radius r_s includes the margin.
+    track_ids : list of int
+        Track id of each estimate.
+    """
+    if tracker_out is None:
+        return [], []
+    dt = now_s - tracker_out.time_s
+    estimates, ids = [], []
+    for tr in tracker_out.tracks:
+        if not tr.usable:
+            continue
+        p, v, a = tr.x[0:3], tr.x[3:6], tr.x[6:9]
+        if dt != 0.0:
+            p = predict_obstacle_position(p, v, a, dt)  # eq. (2)
+            v = predict_obstacle_velocity(v, a, dt)  # eq. (7)
+        estimates.append(ObstacleEstimate(p, v, a.copy(), float(tr.radius)))
+        ids.append(tr.id)
+    return estimates, ids
+
+
+def setpoint_for(decision: GuidanceDecision | None, goal: np.ndarray) -> np.ndarray:
+    """Desired position (NED, m): the aiming point while avoiding, else the goal (Table 2)."""
+    if decision is not None and decision.avoid and decision.aiming_point is not None:
+        return np.asarray(decision.aiming_point, dtype=float)
+    return np.array(goal, dtype=float)
+
+
+def _time(value: Any, name: str) -> float:
+    try:
+        t = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number of seconds, got {value!r}") from None
+    if not math.isfinite(t):
+        raise ValueError(f"{name} must be finite, got {t}")
+    return t
+
+
+def _points(value: Any) -> tuple[np.ndarray, int]:
+    """Validated (N, 3) float points with non-finite rows dropped, and their count."""
+    try:
+        pts = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError("points must be a numeric array of shape (N, 3)") from None
+    if pts.size == 0:
+        return np.zeros((0, 3)), 0
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+    finite = np.isfinite(pts).all(axis=1)
+    if finite.all():
+        return pts, 0
+    return pts[finite], int(pts.shape[0] - np.count_nonzero(finite))
 
 
 class Avoider:
-    """Reactive avoider for one vehicle: tracker state plus pure guidance.
+    """Reactive avoider for one vehicle: perception, tracking, prediction, guidance.
 
     Parameters
     ----------
     params : AllParams, optional
-        Tracking, guidance, cone and sensor parameters (defaults: the paper's).
-    algorithm : {"tube", "cone", "none"}
-        Guidance law.
+        Tracking, guidance and sensor parameters (defaults: the paper's). The
+        vehicle and simulation groups are not used here, except
+        ``control.cruise_speed_mps``, which eq. (13)'s ``v_avg`` follows.
+    algorithm : str
+        Guidance law, a name of :data:`tubeavoid.guidance.registry.ALGORITHMS`.
+
+    Raises
+    ------
+    ValueError
+        Unknown algorithm.
     """
 
-    def __init__(self, params: AllParams | None = None, algorithm: str = "tube") -> None:
-        self.params = params or AllParams()
-        self.algorithm = algorithm
-        self._guide = guidance_function(algorithm, self.params)  # raises on an unknown name
+    def __init__(self, params: AllParams | None = None, algorithm: str = DEFAULT_ALGORITHM) -> None:
+        self.params = params if params is not None else AllParams()
+        self.law = get_law(algorithm)
+        self.algorithm = self.law.name
+        self._guide = self.law.bind(self.params)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every track and the time history: the next step starts over."""
         p = self.params
-        self._tracker = TrackManager(
-            p.tracking,
-            dt_s=p.sim.sensor_every_ticks * p.sim.dt_s,
-            sensor_range_m=p.sensor.range_m,
-        )
+        self._tracker = TrackManager(p.tracking, sensor_range_m=p.sensor.range_m)
+        self._latest: TrackerOutput | None = None
+        self._last_time: float | None = None
+        self._last_scan_time: float | None = None
 
     def step(
         self,
         time_s: float,
-        points: np.ndarray,
+        points: np.ndarray | None,
         uav_position: np.ndarray,
         uav_velocity: np.ndarray,
         goal: np.ndarray,
         sensor_origin: np.ndarray | None = None,
+        *,
+        scan_time_s: float | None = None,
     ) -> AvoiderOutput:
         """Process one scan and return the position setpoint.
 
         Parameters
         ----------
         time_s : float
-            Scan time, s (increasing from call to call).
-        points : ndarray, shape (N, 3)
-            LiDAR returns in the NED world frame, m (N may be 0).
+            Decision time, s: finite and strictly increasing from call to call.
+        points : ndarray, shape (N, 3), or None
+            LiDAR returns in the NED world frame, m (N may be 0: nothing in
+            range). Non-finite rows are dropped and counted. None: no scan
+            arrived this period (lost); the tracks are kept and predicted.
         uav_position, uav_velocity, goal : ndarray, shape (3,)
-            Vehicle position (m), velocity (m/s) and goal (m), NED.
+            Vehicle position (m), velocity (m/s) and goal (m), NED, finite.
         sensor_origin : ndarray, shape (3,), optional
             Sensor position at scan time, NED, m (default: ``uav_position``);
             lets the tracker tell a hidden obstacle from one leaving range.
+        scan_time_s : float, optional
+            Time the scan was taken, s (default ``time_s``): a late scan
+            (latency) is tracked at its own time and the tracks predicted to
+            ``time_s``. At most ``time_s``, strictly increasing between scans.
 
         Returns
         -------
         AvoiderOutput
+
+        Raises
+        ------
+        ValueError
+            A bad argument, named in the message. The Avoider's state is then
+            exactly as before the call.
         """
+        # Validate everything before any state changes.
+        t = _time(time_s, "time_s")
+        if self._last_time is not None and not t > self._last_time:
+            raise ValueError(f"time_s must increase: {t} after {self._last_time}")
         pos = as_vector3(uav_position, "uav_position")
         vel = as_vector3(uav_velocity, "uav_velocity")
         goal_v = as_vector3(goal, "goal")
-        origin = pos if sensor_origin is None else as_vector3(sensor_origin, "sensor_origin")
-        pts = np.asarray(points, dtype=float)
-        if pts.size == 0:
-            pts = np.zeros((0, 3))
-        if pts.ndim != 2 or pts.shape[1] != 3:
-            raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
-        tracks = self._tracker.step(float(time_s), pts, origin)
-        estimates, ids = estimates_from_tracks(tracks, float(time_s))
+        observed = points is not None
+        n_dropped = 0
+        if observed:
+            pts, n_dropped = _points(points)
+            origin = pos if sensor_origin is None else as_vector3(sensor_origin, "sensor_origin")
+            ts = t if scan_time_s is None else _time(scan_time_s, "scan_time_s")
+            if ts > t:
+                raise ValueError(f"scan_time_s must not be after time_s: {ts} > {t}")
+            if self._last_scan_time is not None and not ts > self._last_scan_time:
+                raise ValueError(f"scan_time_s must increase: {ts} after {self._last_scan_time}")
+
+        if observed:
+            clusters = perceive(pts, self.params.tracking, origin)
+            self._latest = self._tracker.update(ts, clusters, origin)
+            self._last_scan_time = ts
+        self._last_time = t
+        estimates, ids = estimates_at(self._latest, t)
         decision = None if self._guide is None else self._guide(pos, vel, goal_v, estimates)
         return AvoiderOutput(
-            setpoint_for(decision, goal_v), decision, tracks, tuple(estimates), tuple(ids)
+            setpoint=setpoint_for(decision, goal_v),
+            decision=decision,
+            tracks=self._latest,
+            estimates=tuple(estimates),
+            track_ids=tuple(ids),
+            observed=observed,
+            n_dropped_points=n_dropped,
         )

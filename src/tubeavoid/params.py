@@ -42,6 +42,14 @@ def _check_ranges(obj: object, rules: dict[str, tuple[float, float, bool]]) -> N
                 raise ValueError(f"{cls}.{name} must be in {lo}{low}, {high}], got {value!r}")
 
 
+def _check_int(obj: object, *names: str) -> None:
+    """Raise ValueError naming the field when it is not an integer (bools excluded)."""
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{type(obj).__name__}.{name} must be an integer, got {value!r}")
+
+
 _POS = (0.0, math.inf, False)
 _NONNEG = (0.0, math.inf, True)
 _PROB = (0.0, 1.0, True)
@@ -318,10 +326,13 @@ class TubeParams:
     farther from the goal, within the vehicle's tracking error; 24 instead
     of 36 cuts the candidates (up to 3 x 402 x 24 = 29k) and the cost of a
     call by about a quarter."""
-    v_avg: float = 3.4
-    """Average speed of eq. (13), m/s: the vehicle's cruise speed
-    (``ControllerParams.cruise_speed_mps``), the speed the saturated position
-    loop flies toward a distant aiming point; keep the two equal."""
+    v_avg: float | None = None
+    """Average speed of eq. (13), m/s. None (the default): the vehicle's cruise
+    speed ``ControllerParams.cruise_speed_mps`` (3.4 m/s by default), the speed
+    the saturated position loop flies toward a distant aiming point; the
+    guidance registry binds it from the run's own ``AllParams`` (see
+    :attr:`AllParams.guidance_speed_mps`), so a Python-built and a TOML-built
+    run fly the same vehicle."""
     min_obstacle_speed: float = 0.1
     """Predicted obstacle speed below which its velocity gives no usable
     normal for eq. (10), m/s; the line of sight is used instead. 0.1 m/s is
@@ -332,16 +343,19 @@ class TubeParams:
     far beyond the sphere surface along the outward radius, m."""
 
     def __post_init__(self) -> None:
-        for name in ("detect_step", "detect_horizon", "tube_step", "v_avg"):
-            value = getattr(self, name)
-            if not 0.0 < value < float("inf"):
-                raise ValueError(f"TubeParams.{name} must be positive and finite, got {value}")
-        for name in ("tube_half_length", "min_obstacle_speed", "escape_margin"):
-            value = getattr(self, name)
-            if not 0.0 <= value < float("inf"):
-                raise ValueError(f"TubeParams.{name} must be >= 0 and finite, got {value}")
-        if isinstance(self.n_phi, bool) or not isinstance(self.n_phi, int) or self.n_phi < 3:
-            raise ValueError(f"TubeParams.n_phi must be an integer >= 3, got {self.n_phi!r}")
+        _check_ranges(self, {
+            "detect_step": _POS, "detect_horizon": _POS, "tube_step": _POS,
+            "tube_half_length": _NONNEG, "n_phi": (3, 100_000, True),
+            "min_obstacle_speed": _NONNEG, "escape_margin": _NONNEG,
+        })
+        if self.v_avg is not None:
+            _check_ranges(self, {"v_avg": _POS})
+        _check_int(self, "n_phi")
+
+    @property
+    def speed_mps(self) -> float:
+        """v_avg of eq. (13), m/s: the set value, else the default cruise speed."""
+        return ControllerParams.cruise_speed_mps if self.v_avg is None else self.v_avg
 
 
 @dataclass(frozen=True)
@@ -356,10 +370,6 @@ class ConeParams:
     """Short-term obstacle motion considered when pruning, s: a candidate is
     dropped if the obstacle's predicted sphere (eq. 2) covers it within this
     horizon."""
-    v_avg: float = 3.4
-    """Speed assumed for the vehicle, m/s. Not used by the reconstruction of
-    ``cone_aiming_point`` (its pruning looks at the candidate points, not at
-    the flight to them); kept so that scenario files may set it."""
     detect_step: float = 0.05
     """Time step of the collision test, s (same eq. 4 test as the tube)."""
     detect_horizon: float = 20.0
@@ -369,16 +379,11 @@ class ConeParams:
     far beyond the sphere surface along the outward radius, m."""
 
     def __post_init__(self) -> None:
-        for name in ("detect_step", "detect_horizon", "v_avg"):
-            value = getattr(self, name)
-            if not 0.0 < value < float("inf"):
-                raise ValueError(f"ConeParams.{name} must be positive and finite, got {value}")
-        for name in ("prune_horizon_s", "escape_margin"):
-            value = getattr(self, name)
-            if not 0.0 <= value < float("inf"):
-                raise ValueError(f"ConeParams.{name} must be >= 0 and finite, got {value}")
-        if isinstance(self.n_phi, bool) or not isinstance(self.n_phi, int) or self.n_phi < 3:
-            raise ValueError(f"ConeParams.n_phi must be an integer >= 3, got {self.n_phi!r}")
+        _check_ranges(self, {
+            "n_phi": (3, 100_000, True), "prune_horizon_s": _NONNEG,
+            "detect_step": _POS, "detect_horizon": _POS, "escape_margin": _NONNEG,
+        })
+        _check_int(self, "n_phi")
 
 
 @dataclass(frozen=True)
@@ -397,6 +402,15 @@ class SimParams:
             "dt_s": (0.0, 0.05, False), "sensor_every_ticks": (1, 10_000, True),
             "goal_tolerance_m": _POS,
         })
+        _check_int(self, "sensor_every_ticks")
+
+    @property
+    def scan_period_s(self) -> float:
+        """Time between LiDAR scans, s: ``sensor_every_ticks * dt_s`` (0.05 s, 20 Hz).
+
+        The one place the scan period is derived; the loop, the Avoider and
+        the tracker read it from here."""
+        return self.sensor_every_ticks * self.dt_s
 
 
 @dataclass(frozen=True)
@@ -435,10 +449,17 @@ class AllParams:
     def __post_init__(self) -> None:
         # The loop owns the rates: the scan period is sensor_every_ticks control
         # ticks, so the sensor's nominal rate must agree with it.
-        period = self.sim.dt_s * self.sim.sensor_every_ticks
+        period = self.sim.scan_period_s
         if abs(self.sensor.rate_hz * period - 1.0) > 1e-6:
             raise ValueError(
                 f"sensor.rate_hz = {self.sensor.rate_hz} disagrees with the loop's scan period "
                 f"sim.dt_s * sim.sensor_every_ticks = {period:g} s "
                 f"({1.0 / period:g} Hz); change sim.sensor_every_ticks with it"
             )
+
+    @property
+    def guidance_speed_mps(self) -> float:
+        """v_avg of eq. (13), m/s: ``guidance.v_avg`` if set, else this run's
+        ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
+        v = self.guidance.v_avg
+        return self.control.cruise_speed_mps if v is None else v

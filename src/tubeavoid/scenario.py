@@ -177,13 +177,6 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     for table, cls in PARAM_TABLES.items():
         if table in data:
             groups[table] = override_params(cls(), _table(data, table, ""), f"{table}.")
-    # eq. (13)'s average speed follows the cruise speed unless set explicitly
-    cruise = data.get("control", {}).get("cruise_speed_mps")
-    if cruise is not None:
-        for table in ("guidance", "cone"):
-            if "v_avg" not in data.get(table, {}):
-                base = groups.get(table, PARAM_TABLES[table]())
-                groups[table] = dataclasses.replace(base, v_avg=float(cruise))
     try:
         params = AllParams(**groups)
     except ValueError as exc:
@@ -224,7 +217,7 @@ def override_params(default: Any, table: dict[str, Any], prefix: str = "") -> An
         elif isinstance(current, int):
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ScenarioError(f"{where}: must be an integer, got {value!r}")
-        elif isinstance(current, float):
+        elif isinstance(current, float) or (current is None and _optional_float(default, key)):
             value = _as_float(value, where)
         elif isinstance(current, tuple):
             if not isinstance(value, list) or len(value) != len(current):
@@ -238,6 +231,11 @@ def override_params(default: Any, table: dict[str, Any], prefix: str = "") -> An
         return dataclasses.replace(default, **values)
     except (ValueError, TypeError) as exc:
         raise ScenarioError(_name_field(str(exc), type(default).__name__, prefix)) from None
+
+
+def _optional_float(default: Any, key: str) -> bool:
+    """The field ``key`` of ``default`` is a ``float | None`` (None: derived elsewhere)."""
+    return next(f for f in dataclasses.fields(default) if f.name == key).type == "float | None"
 
 
 def _name_field(message: str, cls_name: str, prefix: str) -> str:

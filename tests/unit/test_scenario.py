@@ -150,11 +150,11 @@ def test_sensor_rate_must_agree_with_loop_period():
 
 def test_v_avg_follows_cruise_speed_unless_set():
     s = scenario_from_dict(_with(["control"], {"cruise_speed_mps": 2.5}))
-    assert s.params.guidance.v_avg == 2.5 and s.params.cone.v_avg == 2.5
+    assert s.params.guidance.v_avg is None and s.params.guidance_speed_mps == 2.5
     data = _with(["control"], {"cruise_speed_mps": 2.5})
     data["guidance"] = {"v_avg": 3.0}
     s = scenario_from_dict(data)
-    assert s.params.guidance.v_avg == 3.0 and s.params.cone.v_avg == 2.5
+    assert s.params.guidance.v_avg == 3.0 and s.params.guidance_speed_mps == 3.0
 
 
 @pytest.mark.parametrize("name", ["a/b", "../x", "", "with space"])

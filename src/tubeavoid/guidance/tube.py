@@ -102,7 +102,6 @@ __all__ = [
     "D_S_QUANTUM_M",
     "CircleSet",
     "phi_grid",
-    "circle_points",
     "nominal_circle",
     "tube_candidates",
     "tube_aiming_point",
@@ -146,36 +145,6 @@ class CircleSet:
 def phi_grid(n_phi: int) -> np.ndarray:
     """Uniform grid of ``n_phi`` angles over [0, 2 pi), rad (eq. 10)."""
     return np.arange(n_phi) * (2.0 * np.pi / n_phi)
-
-
-def circle_points(
-    centres: np.ndarray, normals: np.ndarray, radius: float | np.ndarray, n_phi: int
-) -> np.ndarray:
-    """Points ``d1 cos(phi) + d2 sin(phi) + centre`` of eq. (10).
-
-    Parameters
-    ----------
-    centres : ndarray, shape (K, 3)
-        Circle centres, NED, m.
-    normals : ndarray, shape (K, 3)
-        Unit normals, NED.
-    radius : float or ndarray, shape (K,)
-        Circle radius (|d1| = |d2| = r_s), m.
-    n_phi : int
-        Points per circle.
-
-    Returns
-    -------
-    ndarray, shape (K, n_phi, 3)
-        NED, m (a view of a component-major array).
-    """
-    centres = np.asarray(centres, dtype=float)
-    radii = np.broadcast_to(np.asarray(radius, dtype=float), (centres.shape[0],))
-    circles = _Circles(
-        np.ascontiguousarray(centres.T), np.ascontiguousarray(np.asarray(normals, float).T),
-        radii, None, None, None,
-    )
-    return np.moveaxis(circles.points(n_phi), 0, -1)
 
 
 class _Circles:
@@ -440,12 +409,12 @@ def tube_aiming_point(
 
     d_s = circles.goal_distances(prm.n_phi, g)  # eq. (11)
     keys = ranking_keys(d_s, D_S_QUANTUM_M)
-    checker = FlightChecker(r, cand, P, V, A, R, prm.v_avg, prm.detect_step, source)
+    checker = FlightChecker(r, cand, P, V, A, R, prm.speed_mps, prm.detect_step, source)
     res = first_passing(keys, checker)
     chosen = int(res.index)
     if not res.passed:
         fallback = "max_clearance"
-        t_go = float(np.linalg.norm(cand[:, chosen] - r)) / prm.v_avg  # eq. (13)
+        t_go = float(np.linalg.norm(cand[:, chosen] - r)) / prm.speed_mps  # eq. (13)
         if _hold_clearance(r, P, V, A, R, t_go, prm.detect_step) > res.clearance:
             return GuidanceDecision(
                 aiming_point=r.copy(), n_pruned=res.n_rejected, fallback="hold", **common

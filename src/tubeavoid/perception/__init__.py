@@ -1,4 +1,7 @@
-"""Perception: single-linkage clustering of LiDAR points and bounding spheres."""
+"""Perception: single-linkage clustering of LiDAR points and bounding spheres.
+
+:func:`perceive` is the stage's entry point (points -> clusters -> spheres).
+"""
 
 from tubeavoid.perception.bounding import (
     BoundingSphere,
@@ -10,14 +13,18 @@ from tubeavoid.perception.bounding import (
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
+from tubeavoid.perception.pipeline import PerceptionOutput, bound_point_sets, perceive
 
 __all__ = [
     "BoundingSphere",
+    "PerceptionOutput",
+    "bound_point_sets",
     "SphereFit",
     "bounding_sphere",
     "bounding_spheres",
     "cluster_points",
     "fit_sphere",
     "group_by_label",
+    "perceive",
     "surface_fragment_groups",
 ]

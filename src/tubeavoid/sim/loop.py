@@ -1,15 +1,18 @@
 """The simulation loop: the one place that knows the rates.
 
 Time is an integer tick count (``t = k * dt``, no drifting ``t += dt``). Every
-tick (200 Hz) the position controller and the RK4 vehicle step run; every
-``sensor_every_ticks`` ticks (20 Hz) the LiDAR scans, the scan (after the
-configured latency, unless lost) goes to the tracker, and guidance turns the
-usable tracks into the desired position.
+tick (200 Hz) the vehicle (:class:`tubeavoid.vehicle.Hexacopter`: position
+controller and RK4 step) advances; every ``sensor_every_ticks`` ticks (20 Hz)
+the LiDAR scans and the onboard pipeline (:class:`tubeavoid.avoider.Avoider`,
+the same object a vehicle imports) turns the scan delivered by then into the
+desired position. The loop only adds the world: obstacle truth, the sensor,
+its faults, and the logs.
 
 Sensor faults and what guidance does meanwhile: a lost scan is not given to the
-tracker (tracks keep their last estimate, nothing is deleted because of it);
-a late scan is given to the tracker with its own time stamp when it arrives.
-Guidance runs at every sensor tick in all cases, on the usable tracks of the
+Avoider (``points=None``: tracks keep their last estimate, nothing is deleted
+because of it); a late scan is given with its own time stamp
+(``scan_time_s``) at the first sensor tick after it arrives. The Avoider
+decides at every sensor tick in all cases, on the usable tracks of the
 latest tracker output, each propagated from its measurement time to the
 current time with the constant-acceleration model (eq. 2). So while the sensor
 is silent or stale the vehicle keeps avoiding the predicted obstacles, and
@@ -26,76 +29,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from tubeavoid.guidance import cone_aiming_point, tube_aiming_point
-from tubeavoid.guidance.prediction import predict_obstacle_position, predict_obstacle_velocity
-from tubeavoid.params import AllParams
+from tubeavoid.avoider import Avoider
+from tubeavoid.guidance.registry import ALGORITHMS, DEFAULT_ALGORITHM
 from tubeavoid.scenario import Scenario
 from tubeavoid.sim.result import RunResult
-from tubeavoid.tracking import TrackManager
-from tubeavoid.types import GuidanceDecision, ObstacleEstimate, Scan, TrackerOutput
-from tubeavoid.vehicle.control import _control, _ctrl_consts
-from tubeavoid.vehicle.dynamics import _clip_u, _consts, _rk4, hover_state
+from tubeavoid.types import GuidanceDecision, Scan
+from tubeavoid.vehicle.model import Hexacopter
 from tubeavoid.world.lidar import lidar_scan
 
-ALGORITHMS = ("tube", "cone", "none")
-
-
-def estimates_from_tracks(
-    tracker_out: TrackerOutput, now_s: float
-) -> tuple[list[ObstacleEstimate], list[int]]:
-    """Usable tracks as guidance inputs, propagated to ``now_s`` (eq. 2).
-
-    Parameters
-    ----------
-    tracker_out : TrackerOutput
-        Latest tracker output (its ``time_s`` is the scan time).
-    now_s : float
-        Decision time, s.
-
-    Returns
-    -------
-    estimates : list of ObstacleEstimate
-        NED, SI; radius r_s includes the margin.
-    track_ids : list of int
-        Track id of each estimate.
-    """
-    dt = now_s - tracker_out.time_s
-    estimates, ids = [], []
-    for tr in tracker_out.tracks:
-        if not tr.usable:
-            continue
-        p, v, a = tr.x[0:3], tr.x[3:6], tr.x[6:9]
-        if dt != 0.0:
-            p = predict_obstacle_position(p, v, a, dt)  # eq. (2)
-            v = predict_obstacle_velocity(v, a, dt)  # eq. (7)
-        estimates.append(ObstacleEstimate(p, v, a.copy(), float(tr.radius)))
-        ids.append(tr.id)
-    return estimates, ids
-
-
-def guidance_function(algorithm: str, params: AllParams) -> Callable | None:
-    """The guidance law named ``algorithm`` with its parameters bound.
-
-    Returns
-    -------
-    callable or None
-        ``f(uav_position, uav_velocity, goal, estimates) -> GuidanceDecision``
-        (NED, SI), or None for "none" (fly to the goal).
-    """
-    if algorithm == "tube":
-        return lambda p, v, g, obs: tube_aiming_point(p, v, g, obs, params=params.guidance)
-    if algorithm == "cone":
-        return lambda p, v, g, obs: cone_aiming_point(p, v, g, obs, params=params.cone)
-    if algorithm == "none":
-        return None
-    raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-
-
-def setpoint_for(decision: GuidanceDecision | None, goal: np.ndarray) -> np.ndarray:
-    """Desired position (NED, m): the aiming point while avoiding, else the goal (Table 2)."""
-    if decision is not None and decision.avoid and decision.aiming_point is not None:
-        return np.asarray(decision.aiming_point, dtype=float)
-    return goal.copy()
+__all__ = ["ALGORITHMS", "simulate"]
 
 
 def _clutter(
@@ -110,7 +52,7 @@ def _clutter(
 
 def simulate(
     scenario: Scenario,
-    algorithm: str = "tube",
+    algorithm: str = DEFAULT_ALGORITHM,
     seed: int | None = None,
     progress: Callable[[float], None] | None = None,
     *,
@@ -122,19 +64,21 @@ def simulate(
     ----------
     scenario : Scenario
         The encounter and its parameters.
-    algorithm : {"tube", "cone", "none"}
-        Guidance: the bounding tube, the paper's previous collision-cone
-        algorithm, or straight to the goal.
+    algorithm : str
+        Guidance law, a name of :data:`tubeavoid.guidance.registry.ALGORITHMS`
+        ("tube": the bounding tube; "cone": the paper's previous
+        collision-cone algorithm; "none": straight to the goal; ...).
     seed : int, optional
         Seed of the run's ``numpy.random.Generator`` (sensor noise, dropout,
         clutter). Without noise the run is deterministic whatever the seed.
     progress : callable, optional
         Called with the simulated time (s) once per simulated second.
     perception : bool
-        Cluster and track every delivered scan (default). False, allowed only
-        with ``algorithm="none"`` (which does not use the tracks), flies the
-        world and the LiDAR alone: scans and their per-obstacle point counts
-        (hence ``first_detected_s``) are logged, the track log stays empty.
+        Run the onboard pipeline on every delivered scan (default). False,
+        allowed only with ``algorithm="none"`` (which does not use the
+        tracks), flies the world and the LiDAR alone: scans and their
+        per-obstacle point counts (hence ``first_detected_s``) are logged, the
+        track log stays empty.
 
     Returns
     -------
@@ -142,17 +86,13 @@ def simulate(
         Ends at collision (separation below the vehicle's body radius), at the
         goal (within ``goal_tolerance_m``) or at ``duration_s``.
     """
-    guide = guidance_function(algorithm, scenario.params)
-    if not perception and guide is not None:
-        raise ValueError(f"perception=False needs algorithm 'none', got {algorithm!r}")
     params = scenario.params
-    veh, ctrl, sens, sim, faults = (
-        params.vehicle,
-        params.control,
-        params.sensor,
-        params.sim,
-        params.faults,
-    )
+    avoider = Avoider(params, algorithm)  # raises on an unknown name
+    guided = avoider.law.binder is not None
+    if not perception and guided:
+        raise ValueError(f"perception=False needs algorithm 'none', got {algorithm!r}")
+    veh, sens, sim, faults = params.vehicle, params.sensor, params.sim, params.faults
+    hexa = Hexacopter(veh, params.control)
     rng = np.random.default_rng(seed)
     dt = sim.dt_s
     every = sim.sensor_every_ticks
@@ -162,7 +102,6 @@ def simulate(
     n_obs = len(obstacles)
     radii = np.array([o.radius for o in obstacles], dtype=float)
     goal = np.asarray(scenario.goal, dtype=float)
-    tracker = TrackManager(params.tracking, dt_s=every * dt, sensor_range_m=sens.range_m)
     noisy = sens.range_noise_std_m > 0 or sens.dropout_prob > 0
 
     # Obstacle truth does not depend on the vehicle: every tick at once.
@@ -175,7 +114,6 @@ def simulate(
     radii_l = radii.tolist()
     gx, gy, gz = goal.tolist()
     body_r, goal_tol = veh.body_radius_m, sim.goal_tolerance_m
-    vc, cc = _consts(veh), _ctrl_consts(ctrl)
 
     # Per-tick logs as lists of float rows (cheaper than array row writes).
     state_rows: list[list[float]] = []
@@ -188,11 +126,9 @@ def simulate(
     est_rows: list[tuple] = []
     pending: deque[tuple[int, int, Scan]] = deque()  # (delivery tick, scan tick, scan)
 
-    xl = hover_state(np.asarray(scenario.uav_position, float), math.radians(ctrl.yaw_deg), veh)
-    xl = xl.tolist()
+    xl = hexa.hover_state(np.asarray(scenario.uav_position, float)).tolist()
     desired = (gx, gy, gz)
     att_cmd = (0.0, 0.0, 0.0)
-    latest: TrackerOutput | None = None
     outcome, t_collision, t_goal = "timeout", None, None
     second = int(round(1.0 / dt))
     wall0 = time.perf_counter()
@@ -220,12 +156,11 @@ def simulate(
             att_rows.append(att_cmd)
             break
 
-        sensor_tick = k % every == 0
-        if sensor_tick:
+        if k % every == 0:
             pos = np.array(xl[0:3])
-            centers = centers_all[k]
+            vel = np.array(xl[3:6])
             scan_rng = rng if noisy else None
-            scan = lidar_scan(pos, centers, radii, sens, time_s=t, rng=scan_rng)
+            scan = lidar_scan(pos, centers_all[k], radii, sens, time_s=t, rng=scan_rng)
             counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
             lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob
             scans_t.append(t)
@@ -244,46 +179,43 @@ def simulate(
                 if perception:
                     pending.append((k + latency_ticks, k, scan))
 
-        while pending and pending[0][0] <= k:
-            _, k_scan, delivered = pending.popleft()
-            latest = tracker.step(delivered.time_s, delivered.points, delivered.origin)
-            si = len(step_t)
-            step_t.append(delivered.time_s)
-            step_case.append(latest.cl_case)
-            step_ncl.append(latest.n_clusters)
-            truth_c = centers_all[k_scan]
-            for tr in latest.tracks:
-                if n_obs:
-                    truth = int(np.argmin(np.linalg.norm(truth_c - tr.x[0:3], axis=1)))
-                else:
-                    truth = -1
-                tr_rows.append(
-                    (si, tr.id, tr.x, tr.P, tr.radius, tr.usable, truth, tr.measured_center)
+            if perception:
+                # A constant latency delivers at most one scan per scan period,
+                # in order; the decision is made on the tracks it leaves.
+                k_scan, delivered = k, None
+                if pending and pending[0][0] <= k:
+                    _, k_scan, delivered = pending.popleft()
+                out = avoider.step(
+                    t,
+                    None if delivered is None else delivered.points,
+                    pos,
+                    vel,
+                    goal,
+                    None if delivered is None else delivered.origin,
+                    scan_time_s=None if delivered is None else delivered.time_s,
                 )
-
-        if sensor_tick:
-            decision: GuidanceDecision | None = None
-            ids: list[int] = []
-            if guide is not None and latest is not None:
-                estimates, ids = estimates_from_tracks(latest, t)
-                decision = guide(pos.copy(), np.array(xl[3:6]), goal, estimates)
-                gi = len(dec_rows)
-                for e, tid in zip(estimates, ids, strict=True):
-                    est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
-            setpoint = setpoint_for(decision, goal)
+                if out.observed:
+                    _log_tracks(
+                        out.tracks, centers_all[k_scan], n_obs, (step_t, step_case, step_ncl),
+                        tr_rows,
+                    )
+                setpoint = out.setpoint
+                if guided:
+                    gi = len(dec_rows)
+                    for e, tid in zip(out.estimates, out.track_ids, strict=True):
+                        est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
+                    dec_rows.append(_decision_row(t, pos, vel, out.decision, out.track_ids))
+            else:
+                setpoint = goal
             if not np.isfinite(setpoint).all():
                 raise ValueError(f"guidance gave a non-finite setpoint {setpoint}")
             desired = tuple(setpoint.tolist())
-            if guide is not None:
-                dec_rows.append(_decision_row(t, pos, np.array(xl[3:6]), decision, ids))
 
-        # The controller and the RK4 step on floats (position_control and
-        # rk4_step without their array wrappers; same arithmetic).
-        w, _, roll_c, pitch_c, *_ = _control(xl, *desired, vc, cc)
-        att_cmd = (roll_c, pitch_c, cc.yaw)
+        tick = hexa.advance(xl, desired, dt)
+        att_cmd = tick.attitude_cmd
         desired_rows.append(desired)
         att_rows.append(att_cmd)
-        xl = _rk4(xl, _clip_u(w, vc), dt, vc)
+        xl = tick.state
         if progress is not None and k % second == 0 and k > 0:
             progress(t)
 
@@ -324,6 +256,22 @@ def simulate(
         **_estimate_arrays(est_rows),
         meta={"source": scenario.source, "n_ticks": n},
     )
+
+
+def _log_tracks(tracker_out, truth_centers, n_obs, step_logs, tr_rows) -> None:
+    """Append one tracker step: its time, CL case and cluster count, and a row per
+    track with the index of the nearest true obstacle (scoring only)."""
+    step_t, step_case, step_ncl = step_logs
+    si = len(step_t)
+    step_t.append(tracker_out.time_s)
+    step_case.append(tracker_out.cl_case)
+    step_ncl.append(tracker_out.n_clusters)
+    for tr in tracker_out.tracks:
+        if n_obs:
+            truth = int(np.argmin(np.linalg.norm(truth_centers - tr.x[0:3], axis=1)))
+        else:
+            truth = -1
+        tr_rows.append((si, tr.id, tr.x, tr.P, tr.radius, tr.usable, truth, tr.measured_center))
 
 
 def _decision_row(

@@ -1,8 +1,8 @@
 """Multi-obstacle track management (paper Sec. IV, Table 2).
 
-Per scan: cluster the points (single linkage, d_ct); merge rim fragments into
-the sphere they lie on and drop clusters smaller than ``min_cluster_points``;
-compute a bounding sphere per cluster; classify the scan into CL1..CL6 by the
+Per scan, on the clusters and bounding spheres of the perception stage
+(:func:`tubeavoid.perception.perceive`: single linkage at d_ct, rim fragments
+merged, clusters under ``min_cluster_points`` dropped): classify the scan into CL1..CL6 by the
 change in the cluster count; associate clusters to tracks
 (:mod:`tubeavoid.tracking.association`: converged tracks by their predicted
 sphere, eq. (2), which also splits the merged cloud of two obstacles closer than
@@ -56,13 +56,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from tubeavoid.params import TrackingParams
-from tubeavoid.perception.bounding import (
-    BoundingSphere,
-    _grouped_spheres,
-    group_by_label,
-    surface_fragment_groups,
-)
-from tubeavoid.perception.clustering import cluster_points
+from tubeavoid.perception.bounding import BoundingSphere
+from tubeavoid.perception.pipeline import PerceptionOutput, bound_point_sets, perceive
 from tubeavoid.tracking import kalman
 from tubeavoid.tracking.association import associate, classify_cl
 from tubeavoid.types import TrackerOutput, TrackSnapshot
@@ -114,10 +109,8 @@ class TrackManager:
     Parameters
     ----------
     params : TrackingParams
-        Clustering, bounding, filter and association settings.
-    dt_s : float
-        Nominal scan period, s (0.05 s in the paper). The filters step by the
-        actual time between scans, so lost scans are handled.
+        Clustering, bounding, filter and association settings. The filters
+        step by the actual time between scans, so lost scans are handled.
     sensor_range_m : float, optional
         Radius of the field of regard, m (``LidarParams.range_m``). With the
         sensor position given to :meth:`step`, it enables coasting of
@@ -127,13 +120,11 @@ class TrackManager:
     def __init__(
         self,
         params: TrackingParams | None = None,
-        dt_s: float = 0.05,
         sensor_range_m: float | None = None,
     ) -> None:
         self.params = params if params is not None else TrackingParams()
         if self.params.center_estimator not in ("fit", "centroid"):
             raise ValueError(f"unknown center_estimator {self.params.center_estimator!r}")
-        self.dt_s = float(dt_s)
         self.sensor_range_m = None if sensor_range_m is None else float(sensor_range_m)
         self._tracks: list[_Track] = []
         self._next_id = 1
@@ -157,64 +148,6 @@ class TrackManager:
         if np.isfinite(track.fit_radius):
             return track.fit_radius
         return max(track.radius - self.params.safety_margin_m, 0.0)
-
-    # -- perception -------------------------------------------------------
-
-    def _bound(
-        self, pts: np.ndarray, labels: np.ndarray, sensor_origin: np.ndarray | None
-    ) -> list[BoundingSphere]:
-        return self._bound_grouped(*group_by_label(pts, labels), sensor_origin)
-
-    def _bound_grouped(
-        self, P: np.ndarray, starts: np.ndarray, g: np.ndarray, sensor_origin: np.ndarray | None
-    ) -> list[BoundingSphere]:
-        p = self.params
-        return _grouped_spheres(
-            P,
-            starts,
-            g,
-            p.safety_margin_m,
-            sensor_origin,
-            p.center_estimator,
-            p.sphere_fit_min_points,
-            p.sphere_fit_max_center_std_m,
-            p.sphere_fit_max_rms_m,
-            p.sphere_fit_max_radius_m,
-        )
-
-    def _bound_sets(
-        self, sets: list[np.ndarray], sensor_origin: np.ndarray | None
-    ) -> list[BoundingSphere]:
-        if not sets:
-            return []
-        lab = np.repeat(np.arange(len(sets)), [s.shape[0] for s in sets])
-        return self._bound(np.concatenate(sets), lab, sensor_origin)
-
-    def _clusters(
-        self, points: np.ndarray, sensor_origin: np.ndarray | None
-    ) -> tuple[list[BoundingSphere], list[np.ndarray]]:
-        """Clusters of one scan (fragments merged, small ones dropped) and their spheres."""
-        p = self.params
-        if points.shape[0] == 0:
-            return [], []
-        labels = cluster_points(points, p.cluster_cutoff_m)
-        # One sort by label serves the spheres and the per-cluster point sets.
-        P, starts, g = group_by_label(points, labels)
-        if starts.size == 0:
-            return [], []
-        spheres = self._bound_grouped(P, starts, g, sensor_origin)
-        groups = np.split(P, starts[1:])
-        if p.center_estimator == "fit" and len(groups) > 1:
-            merged = surface_fragment_groups(groups, spheres, p.fragment_surface_tol_m)
-            if len(merged) < len(groups):
-                groups = [np.concatenate([groups[m] for m in members]) for members in merged]
-                multi = [k for k, members in enumerate(merged) if len(members) > 1]
-                refit = self._bound_sets([groups[k] for k in multi], sensor_origin)
-                spheres = [spheres[members[0]] for members in merged]
-                for k, sph in zip(multi, refit, strict=True):
-                    spheres[k] = sph
-        keep = [i for i, g in enumerate(groups) if g.shape[0] >= max(p.min_cluster_points, 1)]
-        return [spheres[i] for i in keep], [groups[i] for i in keep]
 
     # -- filters ------------------------------------------------------------
 
@@ -332,7 +265,8 @@ class TrackManager:
     def step(
         self, time_s: float, points: np.ndarray, sensor_origin: np.ndarray | None = None
     ) -> TrackerOutput:
-        """Process one LiDAR scan.
+        """Perceive one LiDAR scan (:func:`~tubeavoid.perception.perceive`) and
+        :meth:`update` the tracks with it.
 
         Parameters
         ----------
@@ -341,9 +275,34 @@ class TrackManager:
         points : ndarray, shape (N, 3)
             Returns, NED world frame, m; may be empty. Non-finite rows are ignored.
         sensor_origin : ndarray, shape (3,), optional
-            Sensor position at scan time, NED world, m. Lets the sphere fit
-            reject centres on the sensor's side of the points and, with
-            ``sensor_range_m``, enables coasting of occluded tracks.
+            Sensor position at scan time, NED world, m.
+
+        Returns
+        -------
+        TrackerOutput
+        """
+        origin = None if sensor_origin is None else np.asarray(sensor_origin, dtype=np.float64)
+        return self.update(time_s, perceive(points, self.params, origin), origin)
+
+    def update(
+        self,
+        time_s: float,
+        perception: PerceptionOutput,
+        sensor_origin: np.ndarray | None = None,
+    ) -> TrackerOutput:
+        """Associate one scan's clusters to the tracks and update the filters.
+
+        Parameters
+        ----------
+        time_s : float
+            Scan time, s; must not decrease between calls.
+        perception : PerceptionOutput
+            The scan's clusters and bounding spheres
+            (:func:`~tubeavoid.perception.perceive` with this tracker's params).
+        sensor_origin : ndarray, shape (3,), optional
+            Sensor position at scan time, NED world, m. Lets the sphere fits of
+            split clouds reject centres on the sensor's side of the points and,
+            with ``sensor_range_m``, enables coasting of occluded tracks.
 
         Returns
         -------
@@ -356,14 +315,9 @@ class TrackManager:
         time_s = float(time_s)
         if self._last_time is not None and time_s < self._last_time:
             raise ValueError(f"time went backwards: {time_s} < {self._last_time}")
-        pts = np.asarray(points, dtype=np.float64)
-        if pts.size == 0:
-            pts = np.zeros((0, 3))
-        if pts.ndim != 2 or pts.shape[1] != 3:
-            raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
         origin = None if sensor_origin is None else np.asarray(sensor_origin, dtype=np.float64)
 
-        spheres, groups = self._clusters(pts, origin)
+        spheres, groups = list(perception.spheres), list(perception.clusters)
         n_now = len(spheres)
         cl_case = classify_cl(self._n_prev, n_now)
 
@@ -393,8 +347,8 @@ class TrackManager:
         # Bounding spheres of the point sets that are not one whole cluster.
         partial = [i for i, q in enumerate(own_points) if q.shape[0] and whole[i] is None]
         pieces = [k for k, sph in enumerate(new_spheres) if sph is None]
-        bounds = self._bound_sets(
-            [own_points[i] for i in partial] + [new_sets[k] for k in pieces], origin
+        bounds = bound_point_sets(
+            [own_points[i] for i in partial] + [new_sets[k] for k in pieces], p, origin
         )
         extra = dict(zip(partial, bounds[: len(partial)], strict=True))
         for k, sph in zip(pieces, bounds[len(partial) :], strict=True):

@@ -1,5 +1,9 @@
 """Hexacopter dynamics (6-DOF, RK4) and its cascaded position controller.
 
+:class:`Hexacopter` is the model object the simulation loop flies (its
+:meth:`~Hexacopter.advance` is one control tick); the functions below are its
+pure, array-based operations.
+
 See :mod:`tubeavoid.vehicle.dynamics` for the state layout (NED, SI) and
 :mod:`tubeavoid.vehicle.control` for the controller (paper Sec. II-B).
 """
@@ -25,9 +29,12 @@ from tubeavoid.vehicle.dynamics import (
     rotor_layout,
     tilt_angle,
 )
+from tubeavoid.vehicle.model import Hexacopter, VehicleTick
 
 __all__ = [
     "ControlCommand",
+    "Hexacopter",
+    "VehicleTick",
     "position_control",
     "N_ROTORS",
     "N_STATE",

@@ -26,18 +26,14 @@ The controller is a pure function of the state and the desired position.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from tubeavoid.params import GRAVITY_MPS2, ControllerParams, VehicleParams
-from tubeavoid.vehicle.dynamics import (
-    _cached_per_params,
-    _Consts,
-    _consts,
-    _quat_from_roll_pitch,
-)
+from tubeavoid.vehicle.dynamics import _Consts, _consts, _quat_from_roll_pitch
 
 __all__ = ["ControlCommand", "position_control"]
 
@@ -98,11 +94,10 @@ class _CtrlConsts:
         self.cyh, self.syh = math.cos(0.5 * self.yaw), math.sin(0.5 * self.yaw)
 
 
-_CTRL: dict[int, _CtrlConsts] = {}
-
-
+@functools.lru_cache(maxsize=64)
 def _ctrl_consts(p: ControllerParams) -> _CtrlConsts:
-    return _cached_per_params(_CTRL, p, _CtrlConsts)
+    """The controller kernel's constants of ``p``, built once per distinct value."""
+    return _CtrlConsts(p)
 
 
 def _spread(v: list[float]) -> float:

@@ -29,6 +29,7 @@ simulated second.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -201,26 +202,10 @@ class _Consts:
         )  # fmt: skip
 
 
-def _cached_per_params(cache: dict, p: object, build: type) -> object:
-    """``build(p)``, computed once per parameter object.
-
-    Keyed by id: hashing a frozen dataclass costs about a microsecond per
-    call. The entry keeps ``p`` alive (``build(p).params is p``), so its id
-    cannot be reused while cached.
-    """
-    c = cache.get(id(p))
-    if c is None or c.params is not p:
-        if len(cache) > 64:
-            cache.clear()
-        c = cache[id(p)] = build(p)
-    return c
-
-
-_CONSTS: dict[int, _Consts] = {}
-
-
+@functools.lru_cache(maxsize=64)
 def _consts(p: VehicleParams) -> _Consts:
-    return _cached_per_params(_CONSTS, p, _Consts)
+    """The float kernels' constants of ``p``, built once per distinct parameter value."""
+    return _Consts(p)
 
 
 def _deriv(x: list[float], u: list[float], c: _Consts) -> list[float]:

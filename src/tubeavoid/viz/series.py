@@ -480,7 +480,7 @@ def construction_series(
     A = np.array([e.acceleration for e in est]).reshape(n, 3)
     R = np.array([e.radius for e in est], dtype=float)
     if tube:
-        clear = path_clearances(r, cand, P, V, A, R, params.v_avg, params.detect_step)
+        clear = path_clearances(r, cand, P, V, A, R, params.speed_mps, params.detect_step)
         passed = clear > 0.0
     else:
         clear = short_term_clearance(cand, P, V, A, R, params.detect_step,
