@@ -2,7 +2,8 @@
 
 Run: ``python benchmarks/bench_vehicle.py``. Prints microseconds per call and
 simulated seconds per wall second for the vehicle alone (target: one tick well
-under 60 us, i.e. the vehicle alone far above 50x real time).
+under 60 us, i.e. the vehicle alone far above 50x real time). The last row is
+the simulation loop's own tick, :meth:`tubeavoid.vehicle.Hexacopter.advance`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,13 @@ import time
 import numpy as np
 
 from tubeavoid.params import ControllerParams, SimParams, VehicleParams
-from tubeavoid.vehicle import hexacopter_derivative, hover_state, position_control, rk4_step
+from tubeavoid.vehicle import (
+    Hexacopter,
+    hexacopter_derivative,
+    hover_state,
+    position_control,
+    rk4_step,
+)
 
 
 def _best_of(fn, n: int, repeats: int = 5) -> float:
@@ -49,16 +56,25 @@ def main() -> None:
         for _ in range(n):
             x = rk4_step(x, position_control(x, goal, ctrl, veh).rotor_speed_cmd, dt, veh)
 
+    hexa = Hexacopter(veh, ctrl)
+    goal_t = tuple(goal.tolist())
+
+    def loop_flight(n: int) -> None:
+        x = x0.tolist()
+        for _ in range(n):
+            x = hexa.advance(x, goal_t, dt).state
+
     n_flight = int(round(12.0 / dt))  # the 30 m obstacle-free flight
     rows = [
         ("hexacopter_derivative", _best_of(deriv, 2000)),
         ("position_control", _best_of(control, 2000)),
         ("rk4_step", _best_of(step, 2000)),
         ("tick in a 12 s, 30 m flight", _best_of(flight, n_flight, repeats=3)),
+        ("loop tick (Hexacopter.advance)", _best_of(loop_flight, n_flight, repeats=3)),
     ]
-    print(f"{'call':<30} {'us/call':>9}")
+    print(f"{'call':<32} {'us/call':>9}")
     for name, sec in rows:
-        print(f"{name:<30} {sec * 1e6:9.2f}")
+        print(f"{name:<32} {sec * 1e6:9.2f}")
     tick = rows[-1][1]
     print(
         f"\nvehicle alone: {dt / tick:8.1f} simulated s per wall s "
