@@ -360,16 +360,17 @@ class TubeParams:
 
 @dataclass(frozen=True)
 class ConeParams:
-    """The paper's "previous algorithm" [24]: collision cone on the
-    instantaneous bounding sphere."""
+    """The paper's "previous algorithm" [24]: collision cone on the bounding
+    sphere predicted at the eq. (4) collision time, held there
+    (:mod:`tubeavoid.guidance.cone` gives the reading and its evidence)."""
 
     n_phi: int = 36
     """Candidates on the cone's tangent circle: every 10 degrees (one circle
     per obstacle, so density is cheap here)."""
     prune_horizon_s: float = 1.0
     """Short-term obstacle motion considered when pruning, s: a candidate is
-    dropped if the obstacle's predicted sphere (eq. 2) covers it within this
-    horizon."""
+    dropped if any obstacle's predicted sphere (eq. 2) covers it within this
+    window after its sphere's time (t1; 0 for the instantaneous sphere)."""
     detect_step: float = 0.05
     """Time step of the collision test, s (same eq. 4 test as the tube)."""
     detect_horizon: float = 20.0

@@ -84,7 +84,8 @@ class GuidanceDecision:
         "hold" (every candidate was pruned and holding position keeps more
         predicted clearance than any flight: aiming point = UAV position),
         "los_normal" (near-zero obstacle velocity: circle normal along the
-        line of sight).
+        line of sight), "instant_sphere" (cone: the vehicle is already inside
+        the sphere predicted at t1, so the current sphere is used).
     chosen_index : int or None
         Row of ``candidates`` that became the aiming point (None when there is
         no threat or the aiming point is not a candidate, e.g. "escape").

@@ -8,6 +8,11 @@ The runs are Sim I and Sim II with tube, cone and none, and a faulted Sim II
 (range noise, point and scan dropout, latency, clutter) with tube, seed 7.
 ``wall_time_s`` is dropped (it is not behaviour). With ``--npz-dir`` the full
 RunResults are saved too, for trajectory comparisons.
+
+History: first written from b1498c4 (before the onboard-pipeline refactor,
+which reproduced all seven summaries and trajectories bit for bit); the
+``sim*_cone`` entries were rewritten when the cone baseline was rebuilt on the
+sphere predicted at the collision time (issue 12), every other entry unchanged.
 """
 
 from __future__ import annotations

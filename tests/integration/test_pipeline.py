@@ -51,9 +51,9 @@ def test_importing_the_avoider_loads_only_the_pipeline():
 
 @pytest.mark.parametrize("key,scenario,algorithm,seed", reference_runs(), ids=lambda v: str(v)[:20])
 def test_runs_match_the_committed_reference_summaries(key, scenario, algorithm, seed):
-    """Summaries of b1498c4 (before the pipeline refactor), recorded by
-    tests/data/make_reference_summaries.py: every event, separation, track and
-    CL case must be the same."""
+    """Summaries recorded by tests/data/make_reference_summaries.py (its
+    docstring gives their history): every event, separation, track and CL case
+    must be the same."""
     reference = json.loads((DATA / "reference_summaries.json").read_text())[key]
     summary = summary_without_wall(simulate(scenario, algorithm, seed=seed).summary())
     assert summary == reference
