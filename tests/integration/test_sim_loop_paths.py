@@ -64,3 +64,35 @@ def test_world_only_run_is_the_full_loop_without_tracks(faulty_sim2):
 def test_world_only_needs_the_straight_flight(algorithm):
     with pytest.raises(ValueError, match="perception=False"):
         simulate(load_scenario("sim1"), algorithm, perception=False)
+
+
+def test_a_noisy_run_without_seed_reports_the_seed_that_repeats_it(faulty_sim2):
+    short = dataclasses.replace(faulty_sim2, duration_s=4.0)
+    first = simulate(short, "tube")
+    assert isinstance(first.seed, int) and first.summary()["seed"] == first.seed
+    again = simulate(short, "tube", seed=first.seed)
+    assert np.array_equal(first.state, again.state)
+    assert np.array_equal(first.scan_n_points, again.scan_n_points)
+    assert np.array_equal(first.scan_lost, again.scan_lost) and first.scan_n_points.max() > 0
+    other = simulate(short, "tube")
+    assert other.seed != first.seed
+    assert not np.array_equal(other.scan_n_points, first.scan_n_points)
+    # a run that draws no random numbers keeps "seed": null
+    assert simulate(dataclasses.replace(load_scenario("sim1"), duration_s=0.5), "none").seed is None
+
+
+def test_many_far_obstacles_take_the_array_path_with_the_same_result():
+    """Beyond 16 obstacles the collision test runs on arrays: 30 far spheres
+    fly the same path as one of them alone."""
+    data = {
+        "name": "many", "duration_s": 12.0,
+        "uav": {"position": [0, 0, 0], "goal": [30, 0, 0]},
+        "obstacles": [{"radius": 1.0, "position": [500.0 + 10 * i, 500.0, 0.0]}
+                      for i in range(30)],
+    }  # fmt: skip
+    many = simulate(scenario_from_dict(data), "tube")
+    few = simulate(scenario_from_dict({**data, "obstacles": data["obstacles"][:1]}), "tube")
+    assert many.outcome == few.outcome == "goal_reached"
+    assert np.array_equal(many.state, few.state)
+    assert many.obstacle_centers.shape == (many.t.size, 30, 3)
+    np.testing.assert_allclose(many.separation.min(axis=0)[:1], few.separation.min(axis=0))

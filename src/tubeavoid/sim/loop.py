@@ -93,7 +93,6 @@ def simulate(
         raise ValueError(f"perception=False needs algorithm 'none', got {algorithm!r}")
     veh, sens, sim, faults = params.vehicle, params.sensor, params.sim, params.faults
     hexa = Hexacopter(veh, params.control)
-    rng = np.random.default_rng(seed)
     dt = sim.dt_s
     every = sim.sensor_every_ticks
     n_ticks = int(round(scenario.duration_s / dt))
@@ -104,16 +103,17 @@ def simulate(
     goal = np.asarray(scenario.goal, dtype=float)
     noisy = sens.range_noise_std_m > 0 or sens.dropout_prob > 0
 
-    # Obstacle truth does not depend on the vehicle: every tick at once.
-    t_log = np.arange(n_ticks + 1) * dt
-    if n_obs:
-        centers_all = np.stack([ob.positions(t_log) for ob in obstacles], axis=1)
-    else:
-        centers_all = np.zeros((t_log.size, 0, 3))
-    center_rows = centers_all.tolist()
+    # Obstacle truth does not depend on the vehicle: computed a block of ticks
+    # at a time, so memory follows the simulated time, not duration_s.
+    truth = _Truth(obstacles, dt, n_ticks)
     radii_l = radii.tolist()
     gx, gy, gz = goal.tolist()
     body_r, goal_tol = veh.body_radius_m, sim.goal_tolerance_m
+    if seed is None and (noisy or faults.scan_dropout_prob > 0 or faults.clutter_points > 0):
+        # A run that draws random numbers reports the seed it drew, so that
+        # ``--seed`` repeats it; a deterministic run keeps "seed": null.
+        seed = int(np.random.SeedSequence().entropy % (2**63))
+    rng = np.random.default_rng(seed)
 
     # Per-tick logs as lists of float rows (cheaper than array row writes).
     state_rows: list[list[float]] = []
@@ -133,17 +133,24 @@ def simulate(
     second = int(round(1.0 / dt))
     wall0 = time.perf_counter()
     k = 0
-    for k in range(t_log.size):
+    for k in range(n_ticks + 1):
         t = k * dt
         px, py, pz = xl[0], xl[1], xl[2]
         state_rows.append(xl)
 
         if n_obs:
-            sep_min = min(
-                math.sqrt((cx - px) * (cx - px) + (cy - py) * (cy - py) + (cz - pz) * (cz - pz))
-                - rad
-                for (cx, cy, cz), rad in zip(center_rows[k], radii_l, strict=True)
-            )
+            if n_obs <= _FEW_OBSTACLES:
+                sep_min = min(
+                    math.sqrt(
+                        (cx - px) * (cx - px) + (cy - py) * (cy - py) + (cz - pz) * (cz - pz)
+                    )
+                    - rad
+                    for (cx, cy, cz), rad in zip(truth.rows(k), radii_l, strict=True)
+                )
+            else:
+                c = truth.centers(k)
+                dx, dy, dz = c[:, 0] - px, c[:, 1] - py, c[:, 2] - pz
+                sep_min = float(np.min(np.sqrt(dx * dx + dy * dy + dz * dz) - radii))
             if sep_min < body_r:
                 outcome, t_collision = "collision", t
                 desired_rows.append(desired)
@@ -160,7 +167,7 @@ def simulate(
             pos = np.array(xl[0:3])
             vel = np.array(xl[3:6])
             scan_rng = rng if noisy else None
-            scan = lidar_scan(pos, centers_all[k], radii, sens, time_s=t, rng=scan_rng)
+            scan = lidar_scan(pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng)
             counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
             lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob
             scans_t.append(t)
@@ -196,7 +203,7 @@ def simulate(
                 )
                 if out.observed:
                     _log_tracks(
-                        out.tracks, centers_all[k_scan], n_obs, (step_t, step_case, step_ncl),
+                        out.tracks, truth.centers(k_scan), n_obs, (step_t, step_case, step_ncl),
                         tr_rows,
                     )
                 setpoint = out.setpoint
@@ -220,7 +227,7 @@ def simulate(
             progress(t)
 
     state_log = np.array(state_rows, dtype=float)
-    centers_log = centers_all[: k + 1]
+    centers_log = truth.log(k + 1)
     # Same arithmetic as a per-tick norm: ((dx^2 + dy^2) + dz^2) along the last axis.
     sep_log = np.linalg.norm(centers_log - state_log[:, None, 0:3], axis=2) - radii
     n = k + 1
@@ -238,11 +245,11 @@ def simulate(
         sensor_range_m=sens.range_m,
         goal=goal,
         radii=radii,
-        t=t_log[:n],
+        t=np.arange(n) * dt,
         state=state_log,
         desired=np.array(desired_rows, dtype=float).reshape(n, 3),
         attitude_cmd=np.array(att_rows, dtype=float).reshape(n, 3),
-        obstacle_centers=centers_log.copy(),
+        obstacle_centers=centers_log,
         separation=sep_log,
         scan_t=np.array(scans_t, dtype=float),
         scan_points_per_obstacle=np.array(scan_pts, dtype=int).reshape(len(scan_pts), n_obs),
@@ -256,6 +263,50 @@ def simulate(
         **_estimate_arrays(est_rows),
         meta={"source": scenario.source, "n_ticks": n},
     )
+
+
+_FEW_OBSTACLES = 16
+"""Up to this many obstacles the per-tick collision test runs on floats; above
+it on arrays (10,000 far obstacles: about 0.1 ms a tick instead of 3 ms)."""
+
+_TRUTH_BLOCK_TICKS = 1000
+"""Ticks of obstacle truth computed at once (5 s at 200 Hz)."""
+
+
+class _Truth:
+    """Obstacle centres per tick, computed one block of ticks at a time."""
+
+    def __init__(self, obstacles, dt: float, n_ticks: int) -> None:
+        self._obstacles, self._dt, self._n = obstacles, dt, n_ticks + 1
+        self._blocks: list[np.ndarray] = []
+        self._rows: list[list] = []
+
+    def _block(self, b: int) -> int:
+        while len(self._blocks) <= b:
+            lo = len(self._blocks) * _TRUTH_BLOCK_TICKS
+            t = np.arange(lo, min(lo + _TRUTH_BLOCK_TICKS, self._n)) * self._dt
+            if self._obstacles:
+                blk = np.stack([ob.positions(t) for ob in self._obstacles], axis=1)
+            else:
+                blk = np.zeros((t.size, 0, 3))
+            self._blocks.append(blk)
+            self._rows.append(blk.tolist() if len(self._obstacles) <= _FEW_OBSTACLES else [])
+        return b
+
+    def centers(self, k: int) -> np.ndarray:
+        """Centres at tick ``k``, (M, 3), NED, m."""
+        b = self._block(k // _TRUTH_BLOCK_TICKS)
+        return self._blocks[b][k - b * _TRUTH_BLOCK_TICKS]
+
+    def rows(self, k: int) -> list:
+        """Centres at tick ``k`` as lists of floats (few obstacles only)."""
+        b = self._block(k // _TRUTH_BLOCK_TICKS)
+        return self._rows[b][k - b * _TRUTH_BLOCK_TICKS]
+
+    def log(self, n: int) -> np.ndarray:
+        """Centres of ticks 0 .. n-1, (n, M, 3)."""
+        self._block((n - 1) // _TRUTH_BLOCK_TICKS)
+        return np.concatenate(self._blocks, axis=0)[:n]
 
 
 def _log_tracks(tracker_out, truth_centers, n_obs, step_logs, tr_rows) -> None:
