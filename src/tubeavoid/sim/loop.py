@@ -86,6 +86,7 @@ def simulate(
         Ends at collision (separation below the vehicle's body radius), at the
         goal (within ``goal_tolerance_m``) or at ``duration_s``.
     """
+    wall0 = time.perf_counter()
     params = scenario.params
     avoider = Avoider(params, algorithm)  # raises on an unknown name
     guided = avoider.law.binder is not None
@@ -131,7 +132,6 @@ def simulate(
     att_cmd = (0.0, 0.0, 0.0)
     outcome, t_collision, t_goal = "timeout", None, None
     second = int(round(1.0 / dt))
-    wall0 = time.perf_counter()
     k = 0
     for k in range(n_ticks + 1):
         t = k * dt
@@ -228,8 +228,12 @@ def simulate(
 
     state_log = np.array(state_rows, dtype=float)
     centers_log = truth.log(k + 1)
-    # Same arithmetic as a per-tick norm: ((dx^2 + dy^2) + dz^2) along the last axis.
-    sep_log = np.linalg.norm(centers_log - state_log[:, None, 0:3], axis=2) - radii
+    sep_log = np.empty(centers_log.shape[:2])
+    for lo in range(0, centers_log.shape[0], _TRUTH_BLOCK_TICKS):
+        hi = lo + _TRUTH_BLOCK_TICKS
+        # Same arithmetic as a per-tick norm: ((dx^2 + dy^2) + dz^2) along the last axis.
+        d = centers_log[lo:hi] - state_log[lo:hi, None, 0:3]
+        sep_log[lo:hi] = np.linalg.norm(d, axis=2) - radii
     n = k + 1
     wall = time.perf_counter() - wall0
     return RunResult(
@@ -304,9 +308,11 @@ class _Truth:
         return self._rows[b][k - b * _TRUTH_BLOCK_TICKS]
 
     def log(self, n: int) -> np.ndarray:
-        """Centres of ticks 0 .. n-1, (n, M, 3)."""
+        """Centres of ticks 0 .. n-1, (n, M, 3); the blocks are released."""
         self._block((n - 1) // _TRUTH_BLOCK_TICKS)
-        return np.concatenate(self._blocks, axis=0)[:n]
+        out = np.concatenate(self._blocks[: (n - 1) // _TRUTH_BLOCK_TICKS + 1], axis=0)[:n]
+        self._blocks, self._rows = [], []
+        return out
 
 
 def _log_tracks(tracker_out, truth_centers, n_obs, step_logs, tr_rows) -> None:
