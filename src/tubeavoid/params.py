@@ -118,35 +118,63 @@ class ControllerParams:
     """Cascaded position and attitude controller (paper Sec. II-B).
 
     Position loop: PD on the position error gives a desired acceleration; the
-    proportional branch is a velocity command saturated at ``cruise_speed_mps``
-    so that a far goal is approached at cruise speed rather than with the
-    unbounded speed of a pure PD law. Thrust and roll/pitch commands follow
+    proportional branch is a velocity command, shaped as a square root beyond
+    a linear zone (the speed that can still brake at ``braking_accel_mps2``)
+    and saturated at ``cruise_speed_mps``, so that a far goal is approached at
+    cruise speed rather than with the unbounded speed of a pure PD law.
+
+    Calibration (issue 12): the paper detects the Sim I obstacle at 3.35 s,
+    which needs the vehicle 9.49-10.36 m along then, i.e. cruise reached at
+    about the tilt-limited acceleration. The first build (cruise 3.4 m/s,
+    kv 2.5 1/s, attitude 10 rad/s, linear position loop) was 9.04 m along
+    and detected at 3.40 s (Sim II 0.15 s late). Each lag was cut where it
+    arises: attitude natural frequency 10 -> 20 rad/s (0.2 -> 0.1 s of tilt
+    build-up), velocity gain 2.5 -> 5 1/s (cruise approached 0.6 instead of
+    1.3 m/s below it), and the cruise speed chosen in the paper's range of
+    3.35-3.65 m/s (NOTES.md) to match the detection times: 3.6 m/s gives
+    Sim I 3.35 s and Sim II 2.60 / 3.20 / 4.00 s (paper 2.60 / 3.15 / 3.95);
+    3.5 m/s gave 3.35 s and 2.65 / 3.25 / 4.00 s. Free 30 m flight: 8.93 s.
+    Only detection times and the free flight were used, never avoidance results. Thrust and roll/pitch commands follow
     from the desired acceleration; roll and pitch are limited to
     ``max_tilt_deg``. The attitude loop is PD on the attitude error.
     """
 
-    cruise_speed_mps: float = 3.4
-    """Speed limit of the position loop, m/s. The paper's vehicle flies 30 m
-    in about 10.3 s with a detour (NOTES.md: 3 to 3.5 m/s)."""
-    position_gain_per_s: float = 1.2
-    """Position error to velocity command, 1/s: the velocity command falls
-    below cruise speed 2.8 m from the setpoint, the start of the braking."""
-    velocity_gain_per_s: float = 2.5
+    cruise_speed_mps: float = 3.6
+    """Speed limit of the position loop, m/s: calibrated on the paper's
+    detection times (class docstring); the paper's vehicle flies 30 m in about
+    10.3 s with a detour (NOTES.md: 3.35 to 3.65 m/s)."""
+    position_gain_per_s: float = 2.0
+    """Position error to velocity command in the linear zone, 1/s: linear up
+    to a_b / kp^2 = 0.75 m from the setpoint; with the square-root shaping the
+    command falls below the 3.6 m/s cruise 2.54 m from it."""
+    velocity_gain_per_s: float = 5.0
     """Velocity error to acceleration command, 1/s. Unsaturated, the loop is
-    the PD law a = kv kp e - kv v: natural frequency 1.73 rad/s, damping 0.72.
-    With the vehicle's drag and the controller's drag feed-forward the
-    effective kv is kv + c_d/m = 2.625 1/s: 1.77 rad/s, damping 0.74."""
+    the PD law a = kv kp e - kv v; with the vehicle's drag and the
+    controller's drag feed-forward the effective kv is kv + c_d/m = 5.125 1/s:
+    natural frequency 3.2 rad/s, damping 0.80, a sixth of the attitude loop's
+    20 rad/s. The tilt limit holds the acceleration until 0.6 m/s below the
+    commanded speed (the first build's 2.5 1/s: 1.3 m/s)."""
     max_tilt_deg: float = 20.0
     """Roll and pitch command limit, degrees (paper Sec. V)."""
+    braking_accel_mps2: float = 3.0
+    """Deceleration a_b of the square-root position loop, m/s^2 (ArduPilot's
+    ``sqrt_controller``): beyond ``a_b / position_gain_per_s`` of speed the
+    velocity command is ``sqrt(2 a_b (d - a_b / (2 kp^2)))`` toward a
+    setpoint d metres away, the speed from which braking at a_b still stops
+    there, instead of the linear ``kp d``. 3.0 m/s^2 is 84 % of the
+    tilt-limited g tan(20 deg) = 3.57 m/s^2, leaving the velocity loop room to
+    correct. 0: linear position loop (the first build)."""
     max_vertical_accel_mps2: float = 4.0
     """Vertical acceleration command limit, m/s^2: at +-4 m/s^2 the collective
     needs 24 to 57 % of the maximum thrust of 48.6 N, leaving rotor range for
     the attitude moments; it also bounds the tilt cone, (g - a_z) tan(tilt)."""
-    attitude_gain_per_s2: tuple[float, float, float] = (100.0, 100.0, 16.0)
+    attitude_gain_per_s2: tuple[float, float, float] = (400.0, 400.0, 64.0)
     """Attitude error to angular acceleration, 1/s^2 (roll, pitch, yaw): roll
-    and pitch natural frequency 10 rad/s, about six times the position loop
-    and a fifth of the 50 rad/s motor bandwidth; yaw 4 rad/s (only held)."""
-    rate_gain_per_s: tuple[float, float, float] = (20.0, 20.0, 6.0)
+    and pitch natural frequency 20 rad/s, six times the velocity loop and
+    below half the 50 rad/s motor bandwidth (attitude loops of small
+    multirotors run at 15-30 rad/s); yaw 8 rad/s (only held; at 4 rad/s the
+    stiffer roll and pitch transients coupled 1.2 degrees into yaw)."""
+    rate_gain_per_s: tuple[float, float, float] = (40.0, 40.0, 12.0)
     """Body-rate error to angular acceleration, 1/s (roll, pitch, yaw): roll and
     pitch critically damped, so that a saturated 20-degree tilt command is met
     without overshoot (at damping 0.75 the actual tilt overshoots it by about
@@ -158,6 +186,7 @@ class ControllerParams:
         _check_ranges(self, {
             "cruise_speed_mps": _POS, "position_gain_per_s": _POS, "velocity_gain_per_s": _POS,
             "max_tilt_deg": (0.0, 60.0, False), "max_vertical_accel_mps2": _POS,
+            "braking_accel_mps2": (0.0, 20.0, True),
             "attitude_gain_per_s2": _POS, "rate_gain_per_s": _POS,
             "yaw_deg": (-360.0, 360.0, True),
         })
@@ -328,7 +357,7 @@ class TubeParams:
     call by about a quarter."""
     v_avg: float | None = None
     """Average speed of eq. (13), m/s. None (the default): the vehicle's cruise
-    speed ``ControllerParams.cruise_speed_mps`` (3.4 m/s by default), the speed
+    speed ``ControllerParams.cruise_speed_mps``, the speed
     the saturated position loop flies toward a distant aiming point; the
     guidance registry binds it from the run's own ``AllParams`` (see
     :attr:`AllParams.guidance_speed_mps`), so a Python-built and a TOML-built

@@ -12,7 +12,10 @@ RunResults are saved too, for trajectory comparisons.
 History: first written from b1498c4 (before the onboard-pipeline refactor,
 which reproduced all seven summaries and trajectories bit for bit); the
 ``sim*_cone`` entries were rewritten when the cone baseline was rebuilt on the
-sphere predicted at the collision time (issue 12), every other entry unchanged.
+sphere predicted at the collision time (issue 12), every other entry unchanged;
+then all of them when the vehicle was calibrated to the paper's timeline
+(faster attitude and velocity loops, square-root position loop, 3.6 m/s
+cruise; issue 12).
 """
 
 from __future__ import annotations

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
 import pytest
+
+from tubeavoid.params import ControllerParams
 
 PAPER_SIM1_DETECTION_S = 3.35
 
@@ -62,7 +65,10 @@ def test_obstacle_free_flight_reaches_goal(tmp_path):
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert s["outcome"] == "goal_reached"
-    assert 9.0 <= s["goal_time_s"] <= 12.0
+    cruise = ControllerParams().cruise_speed_mps
+    a_tilt = 9.80665 * math.tan(math.radians(ControllerParams().max_tilt_deg))
+    # 30 m at cruise plus the least the tilt limit must lose accelerating (v / 2a)
+    assert 30.0 / cruise + cruise / (2.0 * a_tilt) <= s["goal_time_s"] <= 30.0 / cruise + 1.5
     assert s["max_tilt_deg"] <= 20.5
     assert s["obstacles"] == [] and s["tracks"] == []
     assert (tmp_path / "out" / "free-tube.npz").is_file()

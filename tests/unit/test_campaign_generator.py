@@ -21,19 +21,24 @@ from tubeavoid.campaign.generator import (
     straight_arrival_time,
     straight_flight,
 )
+from tubeavoid.params import ControllerParams
 from tubeavoid.scenario import load_scenario, scenario_from_dict
 
 RANGE_M = 20.0
 BODY_M = 0.4
 MARGIN_M = 2.0
 DT = 0.01
+# The generator's kinematic straight flight: the vehicle's cruise and the
+# config's acceleration and start delay.
+KIN = (ControllerParams().cruise_speed_mps, GeneratorConfig().straight_accel_mps2,
+       GeneratorConfig().straight_lag_s)  # fmt: skip
 
 
 def _straight(scen):
     d = float(np.linalg.norm(scen.goal))
-    t_goal = straight_arrival_time(d, 3.4, 3.4, 0.2)
+    t_goal = straight_arrival_time(d, *KIN)
     t = np.arange(0.0, t_goal, DT)
-    path, _ = straight_flight(t, d, 3.4, 3.4, 0.2)
+    path, _ = straight_flight(t, d, *KIN)
     return t, path
 
 
@@ -117,7 +122,7 @@ def test_hit_geometry_at_the_planned_crossing(sample):
         scen = enc.scenario()
         obs, design = scen.obstacles[0], enc.obstacles[0]
         t_c = design.crossing_time_s
-        p, _ = straight_flight(np.array([t_c]), float(scen.goal[0]), 3.4, 3.4, 0.2)
+        p, _ = straight_flight(np.array([t_c]), float(scen.goal[0]), *KIN)
         offset = np.linalg.norm(obs.position_at(t_c) - p[0])
         assert offset <= 0.5 * obs.radius + 1e-3, enc.id
 

@@ -18,7 +18,7 @@ from tubeavoid.guidance import (
 )
 from tubeavoid.guidance.tube import D_S_QUANTUM_M
 
-UAV_SPEED = 3.4
+UAV_SPEED = TubeParams().speed_mps  # the default v_avg: the cruise speed
 GOAL = np.array([30.0, 0.0, 0.0])
 
 
@@ -281,11 +281,13 @@ def test_every_candidate_pruned_and_holding_is_safer_holds_position():
 def test_every_candidate_pruned_falls_back_to_largest_clearance():
     # A wall ahead and a fast sphere closing from behind: holding is hit,
     # every flight enters some r_s; the least-penetrating flight is taken.
-    r, v = np.zeros(3), np.array([UAV_SPEED, 0.0, 0.0])
+    # (The geometry is built for flights at 3.4 m/s.)
+    speed = 3.4
+    r, v = np.zeros(3), np.array([speed, 0.0, 0.0])
     obs = [_obs((8.0, 0.0, 0.0), radius=6.0), _obs((-9.0, 0.0, 0.0), (8.0, 0.0, 0.0), radius=4.0)]
-    d = tube_aiming_point(r, v, GOAL, obs)
+    d = tube_aiming_point(r, v, GOAL, obs, params=TubeParams(v_avg=speed))
     assert d.avoid
-    clear = np.array([_brute_clearance(r, p, obs) for p in d.candidates])
+    clear = np.array([_brute_clearance(r, p, obs, v_avg=speed) for p in d.candidates])
     assert clear.max() <= 0.0  # nothing passes
     assert d.fallback == "max_clearance" and d.source_index == d.candidate_source[d.chosen_index]
     assert d.n_pruned == len(d.candidates)

@@ -103,10 +103,15 @@ def _arrival(ctrl):
     return (t[reached[0]] if reached.size else math.inf), xs, tilt
 
 
-def test_obstacle_free_30_m_flight_arrives_in_9_to_12_s_within_tilt():
+def test_obstacle_free_30_m_flight_arrives_near_cruise_time_within_tilt():
+    """30 m at cruise speed, minus what the tilt limit must lose: accelerating
+    from rest at most at g tan(20 deg) costs at least v / (2 a) against flying
+    at cruise all along; acceleration and braking together cost at most 1.5 s."""
     t_arr, xs, tilt = _arrival(CTRL)
     print(f"obstacle-free 30 m arrival: {t_arr:.3f} s")
-    assert 9.0 <= t_arr <= 12.0
+    a_tilt = 9.80665 * math.tan(math.radians(CTRL.max_tilt_deg))
+    cruise_time = 30.0 / CTRL.cruise_speed_mps
+    assert cruise_time + CTRL.cruise_speed_mps / (2.0 * a_tilt) <= t_arr <= cruise_time + 1.5
     assert math.degrees(np.max(tilt)) <= 20.5
     # Altitude held and no lateral motion on the way.
     assert np.max(np.abs(xs[:, 2])) < 0.1
@@ -151,25 +156,35 @@ def _roll_moment(roll_deg):
     )
 
 
+def _roll_for_moment_of(roll_deg_at_100: float) -> float:
+    """Roll error (deg) whose PD roll moment equals that of ``roll_deg_at_100``
+    under a roll gain of 100 1/s^2 (the cases were built for that gain)."""
+    k = CTRL.attitude_gain_per_s2[0]
+    return math.degrees(2.0 * math.asin(100.0 / k * math.sin(math.radians(roll_deg_at_100) / 2)))
+
+
 def test_saturation_keeps_moments_and_gives_up_thrust():
-    x = _tilted_state(80.0)
+    roll = _roll_for_moment_of(80.0)
+    x = _tilted_state(roll)
     climb = np.array([0.0, 0.0, -100.0])  # climb command: large thrust demand
     cmd = position_control(x, climb, CTRL, VEH)
     wanted_thrust = VEH.mass_kg * (GRAVITY_MPS2 + CTRL.max_vertical_accel_mps2)
     assert cmd.saturated
-    assert cmd.moment_cmd_nm[0] == pytest.approx(_roll_moment(80.0), rel=1e-9)
+    assert cmd.moment_cmd_nm[0] == pytest.approx(_roll_moment(roll), rel=1e-9)
+    assert abs(_roll_moment(roll)) > 3.8  # the moment of the 80-degree case at gain 100
     assert cmd.thrust_n < wanted_thrust - 1.0
     assert np.max(cmd.rotor_speed_cmd) == pytest.approx(VEH.rotor_speed_max_radps)
     assert np.min(cmd.rotor_speed_cmd) >= VEH.rotor_speed_min_radps
 
 
 def test_saturation_reduces_yaw_before_roll():
-    x = _tilted_state(70.0, yaw_rate=3.0)
+    roll = _roll_for_moment_of(70.0)
+    x = _tilted_state(roll, yaw_rate=3.0)
     cmd = position_control(x, np.zeros(3), CTRL, VEH)
     izz = VEH.inertia_kgm2[2]
     wanted_mz = -izz * CTRL.rate_gain_per_s[2] * 3.0 + VEH.angular_drag_coeff_nmsprad * 3.0
     assert cmd.saturated
-    assert cmd.moment_cmd_nm[0] == pytest.approx(_roll_moment(70.0), rel=1e-9)
+    assert cmd.moment_cmd_nm[0] == pytest.approx(_roll_moment(roll), rel=1e-9)
     assert wanted_mz < cmd.moment_cmd_nm[2] < 0.0
     assert np.all(cmd.rotor_speed_cmd <= VEH.rotor_speed_max_radps + 1e-9)
     assert np.all(cmd.rotor_speed_cmd >= VEH.rotor_speed_min_radps)

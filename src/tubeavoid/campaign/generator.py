@@ -8,8 +8,9 @@ and flies to a goal ``D`` metres north (+x, NED), ``D`` drawn from
 
 Design rules (all checked on a 0.05 s grid against the kinematic straight
 flight of :func:`straight_flight`, the flight of the ``none`` algorithm: after
-a 0.2 s start delay accelerate at ``straight_accel_mps2`` (3.4 m/s^2) up to the
-cruise speed (3.4 m/s) along the line to the goal, stop at the goal):
+a 0.12 s start delay accelerate at ``straight_accel_mps2`` (3.57 m/s^2, the
+tilt limit) up to the cruise speed (3.6 m/s) along the line to the goal, stop
+at the goal):
 
 * Collision course: the obstacle's centre is, at the planned crossing time
   ``t_c``, at most ``hit_offset_fraction`` of its radius away from the
@@ -182,9 +183,9 @@ class GeneratorConfig:
         Acceleration of the kinematic straight-flight model, m/s^2 (the
         20-degree tilt limit gives at most g tan 20 = 3.57 m/s^2).
     straight_lag_s : float
-        Start delay of the kinematic model, s. With 3.4 m/s^2 and 0.2 s it
-        follows the simulated obstacle-free flight within 0.05 m at cruise
-        (0.35 m at worst, while accelerating).
+        Start delay of the kinematic model, s. With 3.57 m/s^2 and 0.12 s it
+        follows the simulated obstacle-free flight within 0.02 m at cruise
+        (0.03 m at worst, while accelerating).
     """
 
     classes: tuple[str, ...] = CLASSES
@@ -203,8 +204,8 @@ class GeneratorConfig:
     hit_offset_fraction: float = 0.5
     min_warning_s: float = 2.5
     min_obstacle_gap_m: float = 0.5
-    straight_accel_mps2: float = 3.4
-    straight_lag_s: float = 0.2
+    straight_accel_mps2: float = 3.57
+    straight_lag_s: float = 0.12
 
     def __post_init__(self) -> None:
         classes = tuple(self.classes)

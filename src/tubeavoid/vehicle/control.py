@@ -73,6 +73,7 @@ class ControlCommand:
 
 class _CtrlConsts:
     __slots__ = ("params", "vmax", "kp", "kv", "tan_tilt", "tilt", "azmax", "kr", "kw", "yaw",
+                 "ab", "v_lin", "d_off",
                  "cy", "sy", "cyh", "syh")  # fmt: skip
 
     def __init__(self, ctrl: ControllerParams) -> None:
@@ -83,6 +84,11 @@ class _CtrlConsts:
         self.params = ctrl
         self.vmax = ctrl.cruise_speed_mps
         self.kp = ctrl.position_gain_per_s
+        # Square-root position loop: linear up to v_lin = a_b / kp, then
+        # v = sqrt(2 a_b (d - d_off)) with d_off = a_b / (2 kp^2) (continuous).
+        self.ab = ctrl.braking_accel_mps2
+        self.v_lin = self.ab / self.kp if self.ab > 0.0 else math.inf
+        self.d_off = self.ab / (2.0 * self.kp * self.kp)
         self.kv = ctrl.velocity_gain_per_s
         self.tilt = math.radians(ctrl.max_tilt_deg)
         self.tan_tilt = math.tan(self.tilt)
@@ -219,7 +225,13 @@ def _control(
     kp = k.kp
     vcx, vcy, vcz = kp * (xd - px), kp * (yd - py), kp * (zd - pz)
     vn = math.sqrt(vcx * vcx + vcy * vcy + vcz * vcz)
-    if vn > k.vmax:
+    if vn > k.v_lin:
+        # Beyond the linear zone the speed is the one that can still stop at
+        # the setpoint braking at a_b (ArduPilot's sqrt_controller).
+        target = math.sqrt(2.0 * k.ab * (vn / kp - k.d_off))
+        s = min(target, k.vmax) / vn
+        vcx, vcy, vcz = vcx * s, vcy * s, vcz * s
+    elif vn > k.vmax:
         s = k.vmax / vn
         vcx, vcy, vcz = vcx * s, vcy * s, vcz * s
     kv, cd = k.kv, c.cd_m
