@@ -442,3 +442,114 @@ class AllParams:
                 f"sim.dt_s * sim.sensor_every_ticks = {period:g} s "
                 f"({1.0 / period:g} Hz); change sim.sensor_every_ticks with it"
             )
+
+
+@dataclass(frozen=True)
+class VOParams:
+    """3-D velocity-obstacle sampler, a reactive peer of the tube
+    (:mod:`tubeavoid.guidance.vo`).
+
+    Values are fixed from the velocity-obstacle literature and from this
+    vehicle's own parameters, before any evaluation (none is tuned on a
+    campaign): the time horizon and the sampling follow issue 13's setup, the
+    reachable set is Fiorini and Shiller's (1998) ``v_now + Dt A`` with the
+    tilt-limited acceleration of :class:`ControllerParams`.
+    """
+
+    v_pref_mps: float = 3.4
+    """Preferred (and largest sampled) speed, m/s: the vehicle's cruise speed
+    ``ControllerParams.cruise_speed_mps``, at which the saturated position loop
+    flies; a faster candidate could not be flown. Keep the two equal (the
+    registry binds it)."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s: ``min(v_pref, k |goal - p|)``, with k
+    the position loop's ``ControllerParams.position_gain_per_s``, so the
+    preferred velocity is what the position loop itself commands toward the
+    goal (full cruise speed beyond 2.8 m, then a linear slow-down)."""
+    lead_time_s: float = 1.0
+    """L, s: a chosen velocity v becomes the aiming point p + v L. Issue 13's
+    study used 1 s; with 2 s its ORCA run lost the slow-down solutions (a short
+    aiming vector is what makes the position loop brake) and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """Horizon over which each candidate flies straight, s (issue 13's setup;
+    ORCA's time horizon below is the same): 17 m at cruise speed, inside the
+    20 m LiDAR range, so the check never relies on obstacles not yet seen."""
+    time_step_s: float = 0.05
+    """Time step of the sampled flights, s: t_d of eq. (4), the step of the
+    threat screen; a 8 m/s closing speed moves 0.4 m per step, which misses
+    the closest approach to a 2.5 m sphere by at most 0.4^2 / (8 x 2.5) = 8 mm."""
+    n_directions: int = 1202
+    """Directions sampled on a Fibonacci sphere (issue 13's 1,202): mean
+    spacing sqrt(4 pi / 1202) = 5.9 degrees, 0.35 m at 3.4 m/s over 1 s."""
+    speed_fractions: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    """Sampled speeds as fractions of ``v_pref_mps`` (0.85 m/s apart), in every
+    direction; the preferred velocity itself and hover (zero) are added."""
+    max_tilt_deg: float = 20.0
+    """Tilt limit, degrees (``ControllerParams.max_tilt_deg``, paper Sec. V): the
+    reachable acceleration is a_max = g tan(tilt) = 3.57 m/s^2 in every
+    direction (below the 4 m/s^2 vertical limit, so the ball is conservative
+    vertically)."""
+    reaction_time_s: float = 1.0
+    """Dt of the reachable set ``|v - v_now| <= a_max Dt``, s: the lead time L,
+    over which the aiming point asks the vehicle to take up v (3.57 m/s of
+    velocity change: a 63-degree turn at cruise, or a stop)."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "v_pref_mps": _POS, "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS,
+            "speed_fractions": (0.0, 1.0, False), "max_tilt_deg": (0.0, 60.0, False),
+            "reaction_time_s": _POS, "detect_step": _POS, "detect_horizon": _POS,
+        })
+        if (isinstance(self.n_directions, bool) or not isinstance(self.n_directions, int)
+                or self.n_directions < 12):
+            raise ValueError(
+                f"VOParams.n_directions must be an integer >= 12, got {self.n_directions!r}"
+            )
+        if not isinstance(self.speed_fractions, tuple) or not self.speed_fractions:
+            raise ValueError(
+                f"VOParams.speed_fractions must be a non-empty tuple, got {self.speed_fractions!r}"
+            )
+
+
+@dataclass(frozen=True)
+class ORCAParams:
+    """ORCA-3D, a reactive peer of the tube (:mod:`tubeavoid.guidance.orca`).
+
+    Values follow RVO2-3D (van den Berg et al.; the library's agent model and
+    linear programs) with issue 13's setup, fixed before any evaluation.
+    """
+
+    v_pref_mps: float = 3.4
+    """Preferred speed and ORCA's maximum speed (the LP's speed sphere), m/s:
+    the cruise speed ``ControllerParams.cruise_speed_mps`` (registry binds it)."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s, as ``VOParams.goal_gain_per_s``."""
+    lead_time_s: float = 1.0
+    """L, s: the ORCA velocity v becomes the aiming point p + v L; issue 13:
+    with 2 s ORCA lost its slow-down solutions and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """tau, s: ORCA's time horizon (issue 13's setup; RVO2-3D's example uses
+    10 s for slow crowds): velocities that collide within tau are excluded."""
+    time_step_s: float = 0.05
+    """Time step of RVO2's collision branch (vehicle already inside an r_s:
+    leave within one step), s: the decision period, 20 Hz scans, the role of
+    RVO2's simulation step."""
+    responsibility: float = 1.0
+    """Share of the avoidance the vehicle takes, in (0, 1]: 1 for non-cooperative
+    obstacles (they take none); 0.5 reproduces RVO2's reciprocal default."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "v_pref_mps": _POS, "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS, "responsibility": (0.0, 1.0, False),
+            "detect_step": _POS, "detect_horizon": _POS,
+        })
