@@ -2,7 +2,9 @@
 
 Run: ``python benchmarks/bench_guidance.py``. Prints the median (and 90th
 percentile) wall time per call of ``tube_aiming_point`` with 1, 3 and 10
-threatening obstacles and of ``cone_aiming_point`` on the same inputs.
+threatening obstacles and of ``cone_aiming_point``, ``vo_aiming_point`` (the
+3-D velocity-obstacle sampler) and ``orca_aiming_point`` (ORCA-3D) on the
+same inputs, with their default parameters.
 Target: tube with 3 threatening obstacles at most 2 ms median (the sensor
 period is 50 ms and the simulator calls guidance at 20 Hz). The machine is
 shared: the table also gives the median process CPU time and the load
@@ -31,6 +33,9 @@ from tubeavoid.guidance import (
     first_collision_times,
     tube_aiming_point,
 )
+from tubeavoid.guidance.orca import orca_aiming_point
+from tubeavoid.guidance.vo import vo_aiming_point
+from tubeavoid.params import ORCAParams, VOParams
 
 UAV_SPEED = 3.4
 GOAL = np.array([30.0, 0.0, 0.0])
@@ -84,7 +89,7 @@ def _latencies(fn, cases, params, repeats: int) -> tuple[np.ndarray, np.ndarray]
 
 def main() -> None:
     rng = np.random.default_rng(20240611)
-    tube_p, cone_p = TubeParams(), ConeParams()
+    tube_p, cone_p, vo_p, orca_p = TubeParams(), ConeParams(), VOParams(), ORCAParams()
     rows = []
     for n in (1, 3, 10):
         cases = [random_encounter(n, rng) for _ in range(40)]
@@ -94,23 +99,41 @@ def main() -> None:
         n_fallback = sum(d.fallback is not None for d in decisions)
         lt = _latencies(tube_aiming_point, cases, tube_p, repeats=5)
         lc = _latencies(cone_aiming_point, cases, cone_p, repeats=5)
-        rows.append((n, n_cand, n_pruned, n_fallback, lt, lc))
+        lv = _latencies(vo_aiming_point, cases, vo_p, repeats=5)
+        lo = _latencies(orca_aiming_point, cases, orca_p, repeats=5)
+        vo_d = [vo_aiming_point(r, v, GOAL, obs, params=vo_p) for r, v, obs in cases]
+        orca_d = [orca_aiming_point(r, v, GOAL, obs, params=orca_p) for r, v, obs in cases]
+        peers = (
+            np.median([d.candidates.shape[0] for d in vo_d]),
+            sum(d.fallback is not None for d in vo_d),
+            sum(d.fallback is not None for d in orca_d),
+        )
+        rows.append((n, n_cand, n_pruned, n_fallback, lt, lc, lv, lo, peers))
 
     print(f"{'obstacles':>9} {'candidates':>10} {'pruned':>7} {'fallbacks':>9} "
           f"{'tube median':>12} {'tube p90':>9} {'tube cpu':>9} "
-          f"{'cone median':>12} {'cone p90':>9}")
-    for n, n_cand, n_pruned, n_fb, (lt, ct), (lc, _) in rows:
+          f"{'cone median':>12} {'cone p90':>9} {'vo median':>10} {'vo p90':>9} {'vo cpu':>9} "
+          f"{'orca median':>12} {'orca p90':>9}")
+    for n, n_cand, n_pruned, n_fb, (lt, ct), (lc, _), (lv, cv), (lo, _), _ in rows:
         print(
             f"{n:>9d} {n_cand:>10.0f} {n_pruned:>7.0f} {n_fb:>6d}/40 "
             f"{np.median(lt) * 1e3:>9.3f} ms {np.percentile(lt, 90) * 1e3:>6.3f} ms "
             f"{np.median(ct) * 1e3:>6.3f} ms "
-            f"{np.median(lc) * 1e3:>9.3f} ms {np.percentile(lc, 90) * 1e3:>6.3f} ms"
+            f"{np.median(lc) * 1e3:>9.3f} ms {np.percentile(lc, 90) * 1e3:>6.3f} ms "
+            f"{np.median(lv) * 1e3:>7.3f} ms {np.percentile(lv, 90) * 1e3:>6.3f} ms "
+            f"{np.median(cv) * 1e3:>6.3f} ms "
+            f"{np.median(lo) * 1e3:>9.3f} ms {np.percentile(lo, 90) * 1e3:>6.3f} ms"
         )
+    print()
+    print(f"{'obstacles':>9} {'vo reachable candidates':>24} {'vo max_slack':>13} "
+          f"{'orca least_violation':>21}")
+    for n, *_, (vo_cand, vo_fb, orca_fb) in rows:
+        print(f"{n:>9d} {vo_cand:>24.0f} {vo_fb:>10d}/40 {orca_fb:>18d}/40")
     print("(wall-clock median/p90 over 40 random encounters x 5 calls; 'tube cpu' is the")
-    print(" median process CPU time, less sensitive to other load; candidates and pruned")
+    print(" median process CPU time, less sensitive to other load ('vo cpu' the same for vo);")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f" are medians; n_phi = {tube_p.n_phi}; 1-minute load average {load:.2f} on "
-          f"{os.cpu_count()} CPUs)")
+    print(f" candidates and pruned are the tube's medians; n_phi = {tube_p.n_phi}; 1-minute "
+          f"load average {load:.2f} on {os.cpu_count()} CPUs)")
 
 
 if __name__ == "__main__":
