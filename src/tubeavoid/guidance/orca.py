@@ -58,6 +58,18 @@ the generator toward ``d1`` of the tube's fixed basis (up for a line of sight
 along +x), see ``_head_on_normal``; in the collision branch a zero w takes the
 direction away from the centre (up at the centre itself). A slightly negative
 discriminant in the cone projection (rounding at tangency) is taken as zero.
+
+Reference check (tests/unit/test_guidance_orca.py, RVO2-3D through the
+``jt-pyrvo23d`` wheels, import ``rvo23d``, responsibility 0.5, 3000 random
+cases of 1-10 reciprocal neighbours, 379 of them infeasible): with
+``float32=True`` every velocity equals RVO2's bit for bit; the float64
+velocity differs by at most 1.85 times RVO2's own change under one-ulp input
+perturbations (worst 4.6e-4 m/s, near-head-on cases where float32 loses
+half its digits in the cone projection's square root).
+
+Cost: plain Python on tuples (numpy small-array overhead would dominate), about
+0.15 ms per decision with one obstacle, 0.4 ms with ten
+(benchmarks/bench_guidance.py).
 """
 
 from __future__ import annotations
