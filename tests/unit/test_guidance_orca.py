@@ -147,7 +147,7 @@ def test_float64_velocity_agrees_with_rvo2_to_float32_rounding(reference):
     takes the square root of a near-zero discriminant (so float32's 6e-8
     becomes ~sqrt(6e-8) = 2.4e-4 relative). Tolerance: 4 spreads plus 4
     float32 ulps of the velocity. Measured on these cases: at most 1.85
-    spreads (median 0.24), worst absolute difference 4.6e-4 m/s. The previous
+    spreads (median 0.25), worst absolute difference 4.6e-4 m/s. The previous
     test shows the same code in float32 gives RVO2's bits, so the difference
     is rounding alone."""
     ratios = []

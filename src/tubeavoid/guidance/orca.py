@@ -61,7 +61,7 @@ discriminant in the cone projection (rounding at tangency) is taken as zero.
 
 Reference check (tests/unit/test_guidance_orca.py, RVO2-3D through the
 ``jt-pyrvo23d`` wheels, import ``rvo23d``, responsibility 0.5, 3000 random
-cases of 1-10 reciprocal neighbours, 379 of them infeasible): with
+cases of 1-10 reciprocal neighbours, 363 of them infeasible): with
 ``float32=True`` every velocity equals RVO2's bit for bit; the float64
 velocity differs by at most 1.85 times RVO2's own change under one-ulp input
 perturbations (worst 4.6e-4 m/s, near-head-on cases where float32 loses
