@@ -6,11 +6,13 @@ guidance design values of its eq. (16); the vehicle, controller and filter
 values are "identical to those used in [24]", which is not available, so the
 defaults below are chosen for a hexacopter of about 2 kg and documented one by
 one. Scenario files override any field by name (``[vehicle]``, ``[control]``,
-``[sensor]``, ``[tracking]``, ``[guidance]``, ``[cone]``, ``[sim]`` tables).
+``[sensor]``, ``[tracking]``, ``[guidance]``, ``[cone]``, ``[vo]``, ``[orca]``,
+``[sim]``, ``[faults]`` tables).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -464,6 +466,141 @@ class FaultParams:
 
 
 @dataclass(frozen=True)
+class VOParams:
+    """3-D velocity-obstacle sampler, a reactive peer of the tube
+    (:mod:`tubeavoid.guidance.vo`).
+
+    Values are fixed from the velocity-obstacle literature and from this
+    vehicle's own parameters, before any evaluation (none is tuned on a
+    campaign): the time horizon and the sampling follow issue 13's setup, the
+    reachable set is Fiorini and Shiller's (1998) ``v_now + Dt A`` with the
+    tilt-limited acceleration of :class:`ControllerParams`.
+    """
+
+    v_pref_mps: float | None = None
+    """Preferred (and largest sampled) speed, m/s. None (the default): the
+    vehicle's cruise speed ``ControllerParams.cruise_speed_mps``, at which the
+    saturated position loop flies (a faster candidate could not be flown); the
+    registry binds it from the run's ``AllParams``."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s: ``min(v_pref, k |goal - p|)``, a
+    linear slow-down over the last v_pref / k = 3 m (the first build's linear
+    position-loop gain, fixed before any evaluation of the peers)."""
+    lead_time_s: float = 1.0
+    """L, s: a chosen velocity v becomes the aiming point p + v L. Issue 13's
+    study used 1 s; with 2 s its ORCA run lost the slow-down solutions (a short
+    aiming vector is what makes the position loop brake) and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """Horizon over which each candidate flies straight, s (issue 13's setup;
+    ORCA's time horizon below is the same): 17 m at cruise speed, inside the
+    20 m LiDAR range, so the check never relies on obstacles not yet seen."""
+    time_step_s: float = 0.05
+    """Time step of the sampled flights, s: t_d of eq. (4), the step of the
+    threat screen; a 8 m/s closing speed moves 0.4 m per step, which misses
+    the closest approach to a 2.5 m sphere by at most 0.4^2 / (8 x 2.5) = 8 mm."""
+    n_directions: int = 1202
+    """Directions sampled on a Fibonacci sphere (issue 13's 1,202): mean
+    spacing sqrt(4 pi / 1202) = 5.9 degrees, 0.35 m at 3.4 m/s over 1 s."""
+    speed_fractions: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    """Sampled speeds as fractions of ``v_pref_mps`` (0.85 m/s apart), in every
+    direction; the preferred velocity itself and hover (zero) are added."""
+    max_tilt_deg: float | None = None
+    """Tilt limit, degrees. None (the default): ``ControllerParams.max_tilt_deg``
+    (paper Sec. V), bound by the registry from the run's ``AllParams``: the
+    reachable acceleration is a_max = g tan(tilt) = 3.57 m/s^2 in every
+    direction (below the 4 m/s^2 vertical limit, so the ball is conservative
+    vertically)."""
+    reaction_time_s: float = 1.0
+    """Dt of the reachable set ``|v - v_now| <= a_max Dt``, s: the lead time L,
+    over which the aiming point asks the vehicle to take up v (3.57 m/s of
+    velocity change: a 63-degree turn at cruise, or a stop)."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS,
+            "speed_fractions": (0.0, 1.0, False),
+            "reaction_time_s": _POS, "detect_step": _POS, "detect_horizon": _POS,
+        })
+        if self.v_pref_mps is not None:
+            _check_ranges(self, {"v_pref_mps": _POS})
+        if self.max_tilt_deg is not None:
+            _check_ranges(self, {"max_tilt_deg": (0.0, 60.0, False)})
+        if (isinstance(self.n_directions, bool) or not isinstance(self.n_directions, int)
+                or self.n_directions < 12):
+            raise ValueError(
+                f"VOParams.n_directions must be an integer >= 12, got {self.n_directions!r}"
+            )
+        if not isinstance(self.speed_fractions, tuple) or not self.speed_fractions:
+            raise ValueError(
+                f"VOParams.speed_fractions must be a non-empty tuple, got {self.speed_fractions!r}"
+            )
+
+    def resolved(self, control: ControllerParams | None = None) -> VOParams:
+        """A copy with the values that follow the vehicle filled in from
+        ``control`` (default: the default controller)."""
+        c = ControllerParams() if control is None else control
+        return dataclasses.replace(
+            self,
+            v_pref_mps=c.cruise_speed_mps if self.v_pref_mps is None else self.v_pref_mps,
+            max_tilt_deg=c.max_tilt_deg if self.max_tilt_deg is None else self.max_tilt_deg,
+        )
+
+
+@dataclass(frozen=True)
+class ORCAParams:
+    """ORCA-3D, a reactive peer of the tube (:mod:`tubeavoid.guidance.orca`).
+
+    Values follow RVO2-3D (van den Berg et al.; the library's agent model and
+    linear programs) with issue 13's setup, fixed before any evaluation.
+    """
+
+    v_pref_mps: float | None = None
+    """Preferred speed and ORCA's maximum speed (the LP's speed sphere), m/s.
+    None (the default): the cruise speed ``ControllerParams.cruise_speed_mps``,
+    bound by the registry from the run's ``AllParams``."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s, as ``VOParams.goal_gain_per_s``."""
+    lead_time_s: float = 1.0
+    """L, s: the ORCA velocity v becomes the aiming point p + v L; issue 13:
+    with 2 s ORCA lost its slow-down solutions and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """tau, s: ORCA's time horizon (issue 13's setup; RVO2-3D's example uses
+    10 s for slow crowds): velocities that collide within tau are excluded."""
+    time_step_s: float = 0.05
+    """Time step of RVO2's collision branch (vehicle already inside an r_s:
+    leave within one step), s: the decision period, 20 Hz scans, the role of
+    RVO2's simulation step."""
+    responsibility: float = 1.0
+    """Share of the avoidance the vehicle takes, in (0, 1]: 1 for non-cooperative
+    obstacles (they take none); 0.5 reproduces RVO2's reciprocal default."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS, "responsibility": (0.0, 1.0, False),
+            "detect_step": _POS, "detect_horizon": _POS,
+        })
+        if self.v_pref_mps is not None:
+            _check_ranges(self, {"v_pref_mps": _POS})
+
+    def resolved(self, control: ControllerParams | None = None) -> ORCAParams:
+        """A copy with ``v_pref_mps`` filled in from ``control`` (default: the
+        default controller) when it follows the vehicle."""
+        c = ControllerParams() if control is None else control
+        v = c.cruise_speed_mps if self.v_pref_mps is None else self.v_pref_mps
+        return dataclasses.replace(self, v_pref_mps=v)
+
+
+@dataclass(frozen=True)
 class AllParams:
     """All parameter groups of one run."""
 
@@ -475,6 +612,8 @@ class AllParams:
     cone: ConeParams = field(default_factory=ConeParams)
     sim: SimParams = field(default_factory=SimParams)
     faults: FaultParams = field(default_factory=FaultParams)
+    vo: VOParams = field(default_factory=VOParams)
+    orca: ORCAParams = field(default_factory=ORCAParams)
 
     def __post_init__(self) -> None:
         # The loop owns the rates: the scan period is sensor_every_ticks control

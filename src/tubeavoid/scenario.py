@@ -42,10 +42,12 @@ from tubeavoid.params import (
     ControllerParams,
     FaultParams,
     LidarParams,
+    ORCAParams,
     SimParams,
     TrackingParams,
     TubeParams,
     VehicleParams,
+    VOParams,
 )
 from tubeavoid.world.obstacles import ObstacleMotion
 
@@ -56,6 +58,8 @@ PARAM_TABLES: dict[str, type] = {
     "tracking": TrackingParams,
     "guidance": TubeParams,
     "cone": ConeParams,
+    "vo": VOParams,
+    "orca": ORCAParams,
     "sim": SimParams,
     "faults": FaultParams,
 }

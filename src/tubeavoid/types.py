@@ -85,7 +85,10 @@ class GuidanceDecision:
         predicted clearance than any flight: aiming point = UAV position),
         "los_normal" (near-zero obstacle velocity: circle normal along the
         line of sight), "instant_sphere" (cone: the vehicle is already inside
-        the sphere predicted at t1, so the current sphere is used).
+        the sphere predicted at t1, so the current sphere is used),
+        "max_slack" (vo: no sampled velocity is admissible; the one with the
+        most clearance slack), "least_violation" (orca: the linear program is
+        infeasible; RVO2's 3-D fallback LP).
     chosen_index : int or None
         Row of ``candidates`` that became the aiming point (None when there is
         no threat or the aiming point is not a candidate, e.g. "escape").

@@ -1,4 +1,4 @@
-"""Guidance: collision test, bounding-tube aiming point, collision-cone baseline.
+"""Guidance: collision test, bounding-tube aiming point, collision-cone baseline, peers.
 
 Pure functions of the current UAV state, the goal and the obstacle estimates
 (NED world frame, SI units); no simulator state::
@@ -13,6 +13,7 @@ function here: the simulator simply flies to the goal.
 """
 
 from tubeavoid.guidance.cone import cone_aiming_point, short_term_clearance, tangent_circle
+from tubeavoid.guidance.orca import orca_aiming_point
 from tubeavoid.guidance.prediction import (
     first_collision_times,
     predict_obstacle_position,
@@ -21,7 +22,8 @@ from tubeavoid.guidance.prediction import (
 )
 from tubeavoid.guidance.selection import path_clearances
 from tubeavoid.guidance.tube import nominal_circle, tube_aiming_point, tube_candidates
-from tubeavoid.params import ConeParams, TubeParams
+from tubeavoid.guidance.vo import vo_aiming_point
+from tubeavoid.params import ConeParams, ORCAParams, TubeParams, VOParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
 
 __all__ = [
@@ -29,6 +31,10 @@ __all__ = [
     "GuidanceDecision",
     "TubeParams",
     "ConeParams",
+    "VOParams",
+    "ORCAParams",
+    "vo_aiming_point",
+    "orca_aiming_point",
     "tube_aiming_point",
     "cone_aiming_point",
     "first_collision_times",

@@ -23,7 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from tubeavoid.guidance.cone import cone_aiming_point
+from tubeavoid.guidance.orca import orca_aiming_point
 from tubeavoid.guidance.tube import tube_aiming_point
+from tubeavoid.guidance.vo import vo_aiming_point
 from tubeavoid.params import AllParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
 
@@ -88,6 +90,24 @@ def _bind_cone(params: AllParams) -> BoundLaw:
     return cone
 
 
+def _bind_vo(params: AllParams) -> BoundLaw:
+    prm = params.vo.resolved(params.control)
+
+    def vo(p, v, g, obstacles):
+        return vo_aiming_point(p, v, g, obstacles, params=prm)
+
+    return vo
+
+
+def _bind_orca(params: AllParams) -> BoundLaw:
+    prm = params.orca.resolved(params.control)
+
+    def orca(p, v, g, obstacles):
+        return orca_aiming_point(p, v, g, obstacles, params=prm)
+
+    return orca
+
+
 REGISTRY: dict[str, GuidanceLaw] = {
     law.name: law
     for law in (
@@ -102,6 +122,18 @@ REGISTRY: dict[str, GuidanceLaw] = {
             "the paper's previous algorithm [24]: collision cone (baseline)",
             "cone",
             _bind_cone,
+        ),
+        GuidanceLaw(
+            "vo",
+            "peer: 3-D velocity-obstacle sampler, tilt-limited reachable velocities",
+            "vo",
+            _bind_vo,
+        ),
+        GuidanceLaw(
+            "orca",
+            "peer: ORCA-3D (RVO2-3D's linear program), full responsibility",
+            "orca",
+            _bind_orca,
         ),
         GuidanceLaw("none", "no avoidance: fly straight to the goal", None, None),
     )
