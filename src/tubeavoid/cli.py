@@ -16,7 +16,14 @@ from typing import Any
 import click
 from click.utils import PacifyFlushWrapper
 
-ALGORITHM_CHOICE = click.Choice(["tube", "cone", "none"])
+
+def _algorithm_choice() -> click.Choice:
+    from tubeavoid.guidance.registry import ALGORITHMS
+
+    return click.Choice(list(ALGORITHMS))
+
+
+ALGORITHM_CHOICE = _algorithm_choice()
 
 
 class UserError(click.ClickException):

@@ -136,9 +136,10 @@ class ControllerParams:
     3.35-3.65 m/s (NOTES.md) to match the detection times: 3.6 m/s gives
     Sim I 3.35 s and Sim II 2.60 / 3.20 / 4.00 s (paper 2.60 / 3.15 / 3.95);
     3.5 m/s gave 3.35 s and 2.65 / 3.25 / 4.00 s. Free 30 m flight: 8.93 s.
-    Only detection times and the free flight were used, never avoidance results. Thrust and roll/pitch commands follow
-    from the desired acceleration; roll and pitch are limited to
-    ``max_tilt_deg``. The attitude loop is PD on the attitude error.
+    Only detection times and the free flight were used, never avoidance results.
+
+    Thrust and roll/pitch commands follow from the desired acceleration; roll
+    and pitch are limited to ``max_tilt_deg``. The attitude loop is PD on the attitude error.
     """
 
     cruise_speed_mps: float = 3.6

@@ -222,11 +222,12 @@ def test_exactly_head_on_turns_up_deterministically():
     toward the fixed basis' d1 is taken; for a line of sight along +x that is
     up (-z in NED), in the vertical plane of the line of sight."""
     prm = ORCAParams().resolved()
-    dec = orca_aiming_point(np.zeros(3), np.array([3.4, 0.0, 0.0]), np.array([30.0, 0, 0]),
+    speed = prm.v_pref_mps
+    dec = orca_aiming_point(np.zeros(3), np.array([speed, 0.0, 0.0]), np.array([30.0, 0, 0]),
                             [_obs([10.0, 0.0, 0.0], radius=4.0)], params=prm)
     v = dec.aiming_point / prm.lead_time_s
     theta = math.asin(0.4)
-    expected = 3.4 * math.cos(theta) * np.array([math.cos(theta), 0.0, -math.sin(theta)])
+    expected = speed * math.cos(theta) * np.array([math.cos(theta), 0.0, -math.sin(theta)])
     assert np.allclose(v, expected, atol=1e-12)
 
 

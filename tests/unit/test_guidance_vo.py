@@ -189,7 +189,7 @@ def test_preferred_velocity_kept_when_safe_over_the_horizon():
                           [_obs([40.0, 0.0, 0.0], radius=3.0)], params=prm)
     assert dec.avoid and dec.t1[0] > prm.time_horizon_s
     assert dec.chosen_index == 0
-    assert np.allclose(dec.aiming_point, [3.4 * prm.lead_time_s, 0.0, 0.0])
+    assert np.allclose(dec.aiming_point, [prm.v_pref_mps * prm.lead_time_s, 0.0, 0.0])
 
 
 def test_only_reachable_velocities_are_candidates():
