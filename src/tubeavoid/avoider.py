@@ -70,6 +70,9 @@ class AvoiderOutput:
     n_dropped_points : int
         Non-finite point rows dropped from this step's scan (sensors report
         NaN for "no return").
+    stale : bool
+        No scan has arrived for more than ``TrackingParams.stale_scan_hold_s``:
+        the setpoint is the vehicle's own position (brake and hold).
     """
 
     setpoint: np.ndarray
@@ -79,6 +82,7 @@ class AvoiderOutput:
     track_ids: tuple[int, ...]
     observed: bool = True
     n_dropped_points: int = 0
+    stale: bool = False
 
 
 def estimates_at(
@@ -173,15 +177,17 @@ class Avoider:
         self.law = get_law(algorithm)
         self.algorithm = self.law.name
         self._guide = self.law.bind(self.params)
+        self._pipeline = self.law.pipeline_params(self.params)
         self.reset()
 
     def reset(self) -> None:
         """Forget every track and the time history: the next step starts over."""
-        p = self.params
+        p = self._pipeline
         self._tracker = TrackManager(p.tracking, sensor_range_m=p.sensor.range_m)
         self._latest: TrackerOutput | None = None
         self._last_time: float | None = None
         self._last_scan_time: float | None = None
+        self._last_observed: float | None = None
 
     def step(
         self,
@@ -243,18 +249,26 @@ class Avoider:
                 raise ValueError(f"scan_time_s must increase: {ts} after {self._last_scan_time}")
 
         if observed:
-            clusters = perceive(pts, self.params.tracking, origin)
+            clusters = perceive(pts, self._pipeline.tracking, origin)
             self._latest = self._tracker.update(ts, clusters, origin)
             self._last_scan_time = ts
+            self._last_observed = t
         self._last_time = t
         estimates, ids = estimates_at(self._latest, t)
         decision = None if self._guide is None else self._guide(pos, vel, goal_v, estimates)
+        setpoint = setpoint_for(decision, goal_v)
+        hold_s = self._pipeline.tracking.stale_scan_hold_s
+        seen = self._last_observed
+        stale = hold_s > 0.0 and seen is not None and t - seen > hold_s + 1e-9
+        if stale:
+            setpoint = pos.copy()  # stale data: brake and hold rather than fly on old tracks
         return AvoiderOutput(
-            setpoint=setpoint_for(decision, goal_v),
+            setpoint=setpoint,
             decision=decision,
             tracks=self._latest,
             estimates=tuple(estimates),
             track_ids=tuple(ids),
             observed=observed,
             n_dropped_points=n_dropped,
+            stale=stale,
         )

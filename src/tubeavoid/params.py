@@ -312,6 +312,11 @@ class TrackingParams:
     regard (occlusion by another obstacle; needs the sensor position and
     range, see TrackManager), or while its cluster is too small for a sphere
     fit. 0 restores the paper's immediate removal."""
+    stale_scan_hold_s: float = 0.0
+    """With no scan delivered for this long, the Avoider holds position (its
+    setpoint is the vehicle's position: the position loop brakes) instead of
+    flying on old tracks, s; 0: never (the paper's pipeline). ``tube-safe``
+    sets it from ``TubeSafeParams.stale_scan_hold_s``."""
     fragment_surface_tol_m: float = 0.03
     """Clusters whose points all lie within this distance (or 4 fit RMS) of
     another cluster's fitted sphere surface are merged into it: rim returns
@@ -327,7 +332,7 @@ class TrackingParams:
             "sphere_fit_max_radius_m": _POS, "initial_velocity_std_mps": _POS,
             "initial_accel_std_mps2": _POS, "association_gate_m": _POS,
             "trajectory_samples": (2, math.inf, True), "max_coast_s": _NONNEG,
-            "fragment_surface_tol_m": _NONNEG,
+            "fragment_surface_tol_m": _NONNEG, "stale_scan_hold_s": (0.0, 10.0, True),
         })
         if self.center_estimator not in ("fit", "centroid"):
             raise ValueError(
@@ -602,6 +607,72 @@ class ORCAParams:
 
 
 @dataclass(frozen=True)
+class TubeSafeParams:
+    """``tube-safe``: the bounding tube with its measured weaknesses fixed
+    (:mod:`tubeavoid.guidance.tube_safe`). Every change has a switch (0 or
+    False turns it off) for the ablation; with all off the law is the paper's
+    tube plus the pipeline defaults."""
+
+    clearance_slack_m: float = 0.4
+    """Largest slack added to every r_s for building the tube and checking the
+    flights, m (0: off). Issue 14 measured a guidance-only 0.3 m slack cutting
+    margin violations from 35/40 to 6/40 encounters, and 0.5 m forcing escapes
+    where enlarged spheres overlapped; here the slack is also capped by the
+    current clearance (``slack_fraction``), which removes that failure."""
+    slack_fraction: float = 1.0
+    """The slack of obstacle j is at most this fraction of the vehicle's
+    clearance c_j from its r_s now, less 1 cm, so the vehicle is never inside
+    an inflated sphere; at 1, a vehicle already within the slack may only fly
+    paths that come no closer than it is."""
+    goal_path_threats: bool = True
+    """An obstacle is a threat also while the straight cruise flight to the goal
+    would enter its r_s (eq. 4 along that flight), not only along the current
+    velocity: avoidance is not released into a turn that cuts into r_s."""
+    lead_time_s: float = 0.3
+    """tau, s (0: off): the flight check starts where the vehicle will be after
+    carrying on at its current velocity for tau (velocity-loop time constant
+    1/5.125 s plus the 0.1 s tilt build-up of ``ControllerParams``)."""
+    full_speed_escape: bool = True
+    """Inside an r_s, leave along the sampled direction that keeps the most
+    clearance at cruise speed, aiming ``escape_lead_s`` of cruise ahead, instead
+    of the tube's point 1 m beyond the surface (a crawl, issue 14)."""
+    escape_lead_s: float = 1.5
+    """Distance of the escape aiming point in seconds of cruise, s: beyond the
+    2.5 m from which the square-root position loop starts braking."""
+    escape_directions: int = 256
+    """Exit directions sampled on a Fibonacci sphere (about 13 degrees apart)."""
+    escape_horizon_s: float = 2.0
+    """Horizon of each sampled exit flight, s: 7 m at cruise, out of any r_s."""
+    escape_settle_s: float = 0.5
+    """Exit flights are scored from this time on, s: before it the vehicle is
+    still turning and no direction can do better."""
+    occlusion_coast_s: float = 2.0
+    """How long a converged, occluded track is flown on its prediction, s (the
+    tracker's ``max_coast_s`` for this law; 0: the pipeline's 1 s). Issue 14: a
+    near obstacle hid another for 1.4 s and its track was dropped."""
+    stale_scan_hold_s: float = 0.3
+    """With no scan for this long, hold position (brake) instead of flying on
+    old tracks, s (0: off; after PX4's collision prevention, which brakes on
+    stale range data): six lost scans at 20 Hz."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "clearance_slack_m": (0.0, 5.0, True), "slack_fraction": (0.0, 1.0, False),
+            "lead_time_s": (0.0, 2.0, True), "escape_lead_s": _POS,
+            "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
+            "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
+        })
+        _check_int(self, "escape_directions")
+        if self.escape_directions < 6:
+            raise ValueError("TubeSafeParams.escape_directions must be >= 6")
+        if self.escape_settle_s >= self.escape_horizon_s:
+            raise ValueError("TubeSafeParams.escape_settle_s must be below escape_horizon_s")
+        for name in ("full_speed_escape", "goal_path_threats"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"TubeSafeParams.{name} must be true or false")
+
+
+@dataclass(frozen=True)
 class AllParams:
     """All parameter groups of one run."""
 
@@ -615,6 +686,7 @@ class AllParams:
     faults: FaultParams = field(default_factory=FaultParams)
     vo: VOParams = field(default_factory=VOParams)
     orca: ORCAParams = field(default_factory=ORCAParams)
+    tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
 
     def __post_init__(self) -> None:
         # The loop owns the rates: the scan period is sensor_every_ticks control

@@ -46,6 +46,7 @@ from tubeavoid.params import (
     SimParams,
     TrackingParams,
     TubeParams,
+    TubeSafeParams,
     VehicleParams,
     VOParams,
 )
@@ -60,6 +61,7 @@ PARAM_TABLES: dict[str, type] = {
     "cone": ConeParams,
     "vo": VOParams,
     "orca": ORCAParams,
+    "tube_safe": TubeSafeParams,
     "sim": SimParams,
     "faults": FaultParams,
 }

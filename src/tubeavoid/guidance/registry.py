@@ -25,6 +25,7 @@ import numpy as np
 from tubeavoid.guidance.cone import cone_aiming_point
 from tubeavoid.guidance.orca import orca_aiming_point
 from tubeavoid.guidance.tube import tube_aiming_point
+from tubeavoid.guidance.tube_safe import tube_safe_aiming_point
 from tubeavoid.guidance.vo import vo_aiming_point
 from tubeavoid.params import AllParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
@@ -60,12 +61,21 @@ class GuidanceLaw:
     binder : callable or None
         ``binder(params: AllParams) -> BoundLaw``; None for "none" (no
         guidance: the vehicle flies to the goal).
+    pipeline : callable or None
+        ``pipeline(params) -> AllParams``: the parameters the onboard pipeline
+        runs with for this law (a law may change tracking options, e.g.
+        coasting); None: ``params`` as given.
     """
 
     name: str
     summary: str
     params_group: str | None
     binder: Callable[[AllParams], BoundLaw] | None
+    pipeline: Callable[[AllParams], AllParams] | None = None
+
+    def pipeline_params(self, params: AllParams) -> AllParams:
+        """The parameters the Avoider's perception and tracking use with this law."""
+        return params if self.pipeline is None else self.pipeline(params)
 
     def bind(self, params: AllParams) -> BoundLaw | None:
         """The law with ``params``' values bound, or None for "none"."""
@@ -88,6 +98,27 @@ def _bind_cone(params: AllParams) -> BoundLaw:
         return cone_aiming_point(p, v, g, obstacles, params=prm)
 
     return cone
+
+
+def _bind_tube_safe(params: AllParams) -> BoundLaw:
+    prm = dataclasses.replace(params.guidance, v_avg=params.guidance_speed_mps)
+    safe = params.tube_safe
+
+    def tube_safe(p, v, g, obstacles):
+        return tube_safe_aiming_point(p, v, g, obstacles, params=prm, safe=safe)
+
+    return tube_safe
+
+
+def _tube_safe_pipeline(params: AllParams) -> AllParams:
+    """Coast occluded tracks longer and hold on stale scans (TubeSafeParams)."""
+    safe, tr = params.tube_safe, params.tracking
+    tracking = dataclasses.replace(
+        tr,
+        max_coast_s=max(tr.max_coast_s, safe.occlusion_coast_s),
+        stale_scan_hold_s=safe.stale_scan_hold_s,
+    )
+    return dataclasses.replace(params, tracking=tracking)
 
 
 def _bind_vo(params: AllParams) -> BoundLaw:
@@ -122,6 +153,14 @@ REGISTRY: dict[str, GuidanceLaw] = {
             "the paper's previous algorithm [24]: collision cone (baseline)",
             "cone",
             _bind_cone,
+        ),
+        GuidanceLaw(
+            "tube-safe",
+            "the bounding tube with clearance slack, a lead-time check, full-speed "
+            "escape, longer coasting and a stale-scan hold",
+            "tube_safe",
+            _bind_tube_safe,
+            _tube_safe_pipeline,
         ),
         GuidanceLaw(
             "vo",

@@ -471,7 +471,9 @@ class SelectionResult:
     clearance: float
 
 
-def first_passing(keys: np.ndarray, checker: FlightChecker) -> SelectionResult:
+def first_passing(
+    keys: np.ndarray, checker: FlightChecker, find_best: bool = True
+) -> SelectionResult:
     """First candidate in key order whose flight passes the check, found lazily.
 
     Parameters
@@ -480,6 +482,9 @@ def first_passing(keys: np.ndarray, checker: FlightChecker) -> SelectionResult:
         Unique ranking keys.
     checker : FlightChecker
         The check of eqs. (12)-(14) over the same N candidates.
+    find_best : bool
+        When every candidate fails, search the largest-clearance one (the
+        tube's fallback); False returns ``index`` None at once.
 
     Returns
     -------
@@ -512,6 +517,8 @@ def first_passing(keys: np.ndarray, checker: FlightChecker) -> SelectionResult:
                         int(idx[sel[k]]), True, start + int(sel[k]), float(clear[k])
                     )
                 pos, group = pos + group, group * 2
+    if not find_best:
+        return SelectionResult(None, False, n, -np.inf)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound
     # (bounds are >= exact values, so nothing within the tie tolerance is missed).
     order = np.lexsort((keys, -bound))

@@ -1,0 +1,266 @@
+"""``tube-safe``: the bounding tube with the fixes its campaign measurements call for.
+
+The paper's tube (:mod:`tubeavoid.guidance.tube`, kept unchanged as ``tube``)
+keeps the 2 m margin only on paper: its chosen candidate is the best-ranked one
+that *just* clears r_s, its escape crawls, and its flight check ignores the
+vehicle's current velocity. ``tube-safe`` keeps the tube's idea (candidates on
+the swept bounding spheres, ranked by their distance to the goal, eq. 11, the
+first that passes a flight check, eqs. 12-14) and changes, each switchable in
+:class:`~tubeavoid.params.TubeSafeParams` for the ablation:
+
+* **Clearance slack** (``clearance_slack_m``). The tube is built on, and every
+  flight checked against, spheres of radius ``r_s + s_j`` with
+  ``s_j = min(slack, slack_fraction * c_j)``, ``c_j`` the vehicle's clearance
+  from obstacle j now. Capping by the current clearance keeps the vehicle
+  outside every inflated sphere, so a fixed inflation's failure (overlapping
+  enlarged spheres forcing escapes, issue 14) cannot happen. If no candidate
+  passes with the slack, the tube's own check (no slack) decides. The threat
+  test (eq. 4) still uses r_s, so ``avoid`` means what it means for every law
+  and clear encounters are not avoided more often.
+* **Lead time** (``lead_time_s``). The check flies each candidate's straight
+  path from where the vehicle will be after ``tau`` seconds on its current
+  velocity, ``r + v tau``, against the obstacles predicted from ``tau`` on: a
+  vehicle cannot turn instantly, and the paper's check (from ``r`` now)
+  accepts paths it can no longer fly. Same quartic check, shifted in time, so
+  it costs no more than the tube's.
+* **Goal-path threats** (``goal_path_threats``). Eq. (4) tests the vehicle's
+  current velocity only, so the tube stops avoiding as soon as the vehicle
+  points past an obstacle, the setpoint jumps to the goal, and the turn toward
+  it cuts into r_s (on the development encounters most minimum separations
+  came right after such a gap). Here an obstacle is also a threat while the
+  straight cruise-speed flight to the goal would enter its r_s (eq. 4 along
+  that flight): avoidance ends only when the goal is safely reachable.
+* **Full-speed escape** (``full_speed_escape``). Inside an r_s the tube aims
+  1 m beyond the surface along the outward radius, so the position loop asks
+  for a crawl (1.2-2.4 m/s measured). ``tube-safe`` samples exit directions,
+  flies each at cruise speed against every obstacle's prediction, takes the
+  one whose least clearance after the vehicle's reaction time is largest, and
+  aims ``escape_lead_s`` seconds of cruise along it, so the loop flies out at
+  full speed. The same exit replaces the tube's "max_clearance" fallback when
+  no candidate passes ("best_exit"): the least-bad tube candidate is often
+  next to the vehicle, which then stops in the obstacles' way.
+
+Tracking and stale-data options of the same dataclass (longer coasting of
+occluded tracks, the stale-scan hold) act in the onboard pipeline, set by the
+registry for this law (:mod:`tubeavoid.guidance.registry`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+
+import numpy as np
+
+from tubeavoid.guidance.prediction import (
+    as_vector3,
+    first_collision_times,
+    predict_obstacle_position,
+    predict_obstacle_velocity,
+    stack_obstacles,
+)
+from tubeavoid.guidance.selection import FlightChecker, escape_point, first_passing, ranking_keys
+from tubeavoid.guidance.tube import D_S_QUANTUM_M, _circles, _hold_clearance
+from tubeavoid.params import TubeParams, TubeSafeParams
+from tubeavoid.types import GuidanceDecision, ObstacleEstimate
+
+__all__ = ["escape_direction", "tube_safe_aiming_point"]
+
+
+@lru_cache(maxsize=8)
+def _sphere_directions(n: int) -> np.ndarray:
+    """``n`` unit vectors on a Fibonacci sphere, (n, 3), NED."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    rho = np.sqrt(1.0 - z * z)
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))
+    out = np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+    out.setflags(write=False)
+    return out
+
+
+def escape_direction(
+    r: np.ndarray,
+    v: np.ndarray,
+    P: np.ndarray,
+    V: np.ndarray,
+    A: np.ndarray,
+    R: np.ndarray,
+    speed: float,
+    params: TubeSafeParams,
+) -> tuple[np.ndarray, float]:
+    """Exit direction whose cruise-speed flight keeps the most clearance.
+
+    Each sampled direction ``u`` is flown as ``r + v tau + u speed (t - tau)``
+    for ``t`` in ``[tau, horizon]`` (``tau`` = ``lead_time_s``: the vehicle
+    first carries on at its velocity), against every obstacle's eq. (2) path;
+    its score is the least clearance (distance - r_s) over the samples from
+    ``escape_settle_s`` on. The largest score wins (ties: lowest index).
+
+    Parameters
+    ----------
+    r, v : ndarray, shape (3,)
+        UAV position (m) and velocity (m/s), NED.
+    P, V, A : ndarray, shape (n, 3)
+        Obstacle positions, velocities, accelerations, NED, SI.
+    R : ndarray, shape (n,)
+        Radii r_s, m.
+    speed : float
+        Flight speed, m/s (the cruise speed).
+    params : TubeSafeParams
+        Sampling and timing.
+
+    Returns
+    -------
+    direction : ndarray, shape (3,)
+        Unit vector, NED.
+    score : float
+        Its least clearance, m.
+    """
+    u = _sphere_directions(params.escape_directions)  # (D, 3)
+    tau = params.lead_time_s
+    t = np.arange(params.escape_settle_s, params.escape_horizon_s + 1e-9, 0.1)  # (T,)
+    fly = np.maximum(t - tau, 0.0)
+    start = r + v * np.minimum(t, tau)[:, None]  # (T, 3)
+    path = start[None, :, :] + u[:, None, :] * (speed * fly)[None, :, None]  # (D, T, 3)
+    tt = t[:, None, None]
+    centres = P[None] + tt * V[None] + (0.5 * tt * tt) * A[None]  # eq. (2), (T, n, 3)
+    d = path[:, :, None, :] - centres[None]  # (D, T, n, 3)
+    clear = np.sqrt(np.einsum("dtnk,dtnk->dtn", d, d)) - R  # (D, T, n)
+    score = clear.min(axis=(1, 2))
+    best = int(np.argmax(score))
+    return u[best].copy(), float(score[best])
+
+
+def tube_safe_aiming_point(
+    uav_position: np.ndarray,
+    uav_velocity: np.ndarray,
+    goal: np.ndarray,
+    obstacles: Sequence[ObstacleEstimate],
+    params: TubeParams | None = None,
+    safe: TubeSafeParams | None = None,
+) -> GuidanceDecision:
+    """Aiming point of ``tube-safe`` (module docstring) against several obstacles.
+
+    Parameters
+    ----------
+    uav_position, uav_velocity : array_like, shape (3,)
+        UAV position (m) and velocity (m/s) now, NED.
+    goal : array_like, shape (3,)
+        Goal point, NED, m.
+    obstacles : sequence of ObstacleEstimate
+        Obstacle estimates now (NED, SI; radius r_s with the margin).
+    params : TubeParams, optional
+        The tube's geometry and check (eq. 16 values by default; ``v_avg`` is
+        also the escape speed).
+    safe : TubeSafeParams, optional
+        The changes and their switches.
+
+    Returns
+    -------
+    GuidanceDecision
+        As :func:`~tubeavoid.guidance.tube_aiming_point`; ``fallback`` may also
+        be "no_slack" (no candidate passed with the slack; the tube's own
+        check chose).
+
+    Raises
+    ------
+    ValueError
+        Non-finite values, wrong shapes or non-positive radii, naming the argument.
+    """
+    prm = TubeParams() if params is None else params
+    sp = TubeSafeParams() if safe is None else safe
+    r = as_vector3(uav_position, "uav_position")
+    v = as_vector3(uav_velocity, "uav_velocity")
+    g = as_vector3(goal, "goal")
+    P, V, A, R = stack_obstacles(obstacles)
+    if P.shape[0] == 0:
+        return GuidanceDecision(avoid=False, aiming_point=None)
+    t1_all = first_collision_times(r, v, P, V, A, R, prm.detect_step, prm.detect_horizon)  # eq. (4)
+    speed = prm.speed_mps
+    if sp.goal_path_threats:
+        # eq. (4) also along the flight the vehicle makes when released to the goal.
+        to_goal = g - r
+        dist = float(np.linalg.norm(to_goal))
+        if dist > 1e-9:
+            v_goal = to_goal * (speed / dist)
+            horizon = min(prm.detect_horizon, dist / speed)
+            t1_goal = first_collision_times(r, v_goal, P, V, A, R, prm.detect_step, horizon)
+            t1_all = np.fmin(t1_all, t1_goal)
+    threat = np.flatnonzero(np.isfinite(t1_all))
+    if threat.size == 0:
+        return GuidanceDecision(avoid=False, aiming_point=None)
+    common = dict(
+        avoid=True,
+        threat_indices=tuple(int(j) for j in threat),
+        t1=tuple(float(t1_all[j]) for j in threat),
+    )
+
+    if np.any(t1_all[threat] == 0.0):
+        # Inside some r_s now.
+        if sp.full_speed_escape:
+            u, _ = escape_direction(r, v, P, V, A, R, speed, sp)
+            aim = r + u * (speed * sp.escape_lead_s)
+        else:
+            aim = escape_point(r, P, V, R, prm.escape_margin)
+        return GuidanceDecision(aiming_point=aim, fallback="escape", **common)
+
+    clear_now = np.linalg.norm(r - P, axis=1) - R  # > 0 for every obstacle here
+    # Within the slack of a sphere, flights may not go deeper than now.
+    slack = np.minimum(sp.clearance_slack_m, np.maximum(sp.slack_fraction * clear_now - 0.01, 0.0))
+    Rs = R + slack
+    t1 = t1_all[threat]
+    if sp.clearance_slack_m > 0.0:
+        # The tube of the inflated spheres starts where they are first met (eq. 4).
+        t1s = first_collision_times(
+            r, v, P[threat], V[threat], A[threat], Rs[threat], prm.detect_step, prm.detect_horizon
+        )
+        t1 = np.where(np.isfinite(t1s), t1s, t1)
+    circles = _circles(r, P[threat], V[threat], A[threat], Rs[threat], t1, prm)
+    cand = circles.points(prm.n_phi).reshape(3, -1)  # (3, N)
+    source = np.repeat(threat[circles.owner], prm.n_phi)
+    common.update(candidates=cand.T, candidate_source=source)
+
+    tau = sp.lead_time_s
+    if tau > 0.0:
+        r0 = r + v * tau
+        P0 = predict_obstacle_position(P, V, A, tau)  # eq. (2)
+        V0 = predict_obstacle_velocity(V, A, tau)  # eq. (7)
+    else:
+        r0, P0, V0 = r, P, V
+    d_s = circles.goal_distances(prm.n_phi, g)  # eq. (11)
+    keys = ranking_keys(d_s, D_S_QUANTUM_M)
+    exit_fallback = sp.full_speed_escape
+    checker = FlightChecker(r0, cand, P0, V0, A, Rs, speed, prm.detect_step, source)
+    res = first_passing(keys, checker, find_best=not exit_fallback and not np.any(slack > 0.0))
+    fallback = None
+    if not res.passed and np.any(slack > 0.0):
+        checker = FlightChecker(r0, cand, P0, V0, A, R, speed, prm.detect_step, source)
+        res = first_passing(keys, checker, find_best=not exit_fallback)
+        fallback = "no_slack"
+    if not res.passed and exit_fallback:
+        # No tube candidate is safe: leave at cruise along the best sampled exit
+        # rather than crawl to the least-bad candidate (which stops the vehicle).
+        u, _ = escape_direction(r, v, P, V, A, R, speed, sp)
+        aim = r + u * (speed * sp.escape_lead_s)
+        return GuidanceDecision(
+            aiming_point=aim, n_pruned=res.n_rejected, fallback="best_exit", **common
+        )
+    chosen = int(res.index)
+    if not res.passed:
+        fallback = "max_clearance"
+        t_go = float(np.linalg.norm(cand[:, chosen] - r0)) / speed  # eq. (13)
+        if _hold_clearance(r, P, V, A, R, t_go + tau, prm.detect_step) > res.clearance:
+            return GuidanceDecision(
+                aiming_point=r.copy(), n_pruned=res.n_rejected, fallback="hold", **common
+            )
+    if fallback is None and circles.slow[chosen // prm.n_phi]:
+        fallback = "los_normal"
+    return GuidanceDecision(
+        aiming_point=cand[:, chosen].copy(),
+        n_pruned=res.n_rejected,
+        source_index=int(source[chosen]),
+        fallback=fallback,
+        chosen_index=chosen,
+        **common,
+    )
