@@ -632,6 +632,10 @@ class TubeSafeParams:
     """tau, s (0: off): the flight check starts where the vehicle will be after
     carrying on at its current velocity for tau (velocity-loop time constant
     1/5.125 s plus the 0.1 s tilt build-up of ``ControllerParams``)."""
+    min_lookahead_s: float = 1.5
+    """Least distance of a checked flight and of the aiming point, in seconds of
+    cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
+    square-root position loop brakes, so the vehicle keeps cruise speed."""
     full_speed_escape: bool = True
     """Inside an r_s, leave along the sampled direction that keeps the most
     clearance at cruise speed, aiming ``escape_lead_s`` of cruise ahead, instead
@@ -659,6 +663,7 @@ class TubeSafeParams:
         _check_ranges(self, {
             "clearance_slack_m": (0.0, 5.0, True), "slack_fraction": (0.0, 1.0, False),
             "lead_time_s": (0.0, 2.0, True), "escape_lead_s": _POS,
+            "min_lookahead_s": (0.0, 10.0, True),
             "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
             "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
         })

@@ -16,7 +16,8 @@ first that passes a flight check, eqs. 12-14) and changes, each switchable in
   enlarged spheres forcing escapes, issue 14) cannot happen. If no candidate
   passes with the slack, the tube's own check (no slack) decides. The threat
   test (eq. 4) still uses r_s, so ``avoid`` means what it means for every law
-  and clear encounters are not avoided more often.
+  and clear encounters are not avoided more often. When no candidate passes,
+  half the slack is tried, then none.
 * **Lead time** (``lead_time_s``). The check flies each candidate's straight
   path from where the vehicle will be after ``tau`` seconds on its current
   velocity, ``r + v tau``, against the obstacles predicted from ``tau`` on: a
@@ -30,6 +31,12 @@ first that passes a flight check, eqs. 12-14) and changes, each switchable in
   came right after such a gap). Here an obstacle is also a threat while the
   straight cruise-speed flight to the goal would enter its r_s (eq. 4 along
   that flight): avoidance ends only when the goal is safely reachable.
+* **Look-ahead** (``min_lookahead_s``). The tube's chosen candidate is often a
+  few metres ahead, and a position loop brakes onto it (speeds fell from 3.6
+  to 1 m/s on the development encounters), leaving the vehicle in the
+  obstacles' way. A candidate nearer than ``min_lookahead_s`` of cruise is
+  moved out along its own direction; that farther point is what is checked
+  and flown to, so the loop keeps cruise speed.
 * **Full-speed escape** (``full_speed_escape``). Inside an r_s the tube aims
   1 m beyond the surface along the outward radius, so the position loop asks
   for a crawl (1.2-2.4 m/s measured). ``tube-safe`` samples exit directions,
@@ -160,8 +167,9 @@ def tube_safe_aiming_point(
     -------
     GuidanceDecision
         As :func:`~tubeavoid.guidance.tube_aiming_point`; ``fallback`` may also
-        be "no_slack" (no candidate passed with the slack; the tube's own
-        check chose).
+        be "half_slack" or "no_slack" (no candidate passed with the full
+        slack; half of it, or the tube's own check, chose) or "best_exit" (no
+        candidate passed at all: the best sampled exit at cruise).
 
     Raises
     ------
@@ -230,14 +238,27 @@ def tube_safe_aiming_point(
         r0, P0, V0 = r, P, V
     d_s = circles.goal_distances(prm.n_phi, g)  # eq. (11)
     keys = ranking_keys(d_s, D_S_QUANTUM_M)
+    if sp.min_lookahead_s > 0.0:
+        # Candidates nearer than the look-ahead are pushed out along their own
+        # direction: the checked flight and the aiming point lie that far, so
+        # the position loop keeps cruise speed instead of braking onto a point
+        # a few metres ahead. Ranking keeps the tube's d_s.
+        rel = cand - r0[:, None]
+        lp = np.sqrt((rel * rel).sum(axis=0))
+        reach = speed * sp.min_lookahead_s
+        scale = np.where(lp > 1e-9, np.maximum(1.0, reach / np.maximum(lp, 1e-9)), 1.0)
+        cand = np.ascontiguousarray(r0[:, None] + rel * scale)
     exit_fallback = sp.full_speed_escape
-    checker = FlightChecker(r0, cand, P0, V0, A, Rs, speed, prm.detect_step, source)
-    res = first_passing(keys, checker, find_best=not exit_fallback and not np.any(slack > 0.0))
+    # The slack is given up in steps (full, half, none) before any fallback.
+    levels = (1.0, 0.5, 0.0) if np.any(slack > 0.0) else (0.0,)
     fallback = None
-    if not res.passed and np.any(slack > 0.0):
-        checker = FlightChecker(r0, cand, P0, V0, A, R, speed, prm.detect_step, source)
-        res = first_passing(keys, checker, find_best=not exit_fallback)
-        fallback = "no_slack"
+    for i, f in enumerate(levels):
+        last = i == len(levels) - 1
+        checker = FlightChecker(r0, cand, P0, V0, A, R + f * slack, speed, prm.detect_step, source)
+        res = first_passing(keys, checker, find_best=last and not exit_fallback)
+        if res.passed:
+            fallback = None if i == 0 else ("half_slack" if f > 0.0 else "no_slack")
+            break
     if not res.passed and exit_fallback:
         # No tube candidate is safe: leave at cruise along the best sampled exit
         # rather than crawl to the least-bad candidate (which stops the vehicle).
