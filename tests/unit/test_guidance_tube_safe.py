@@ -1,0 +1,151 @@
+"""tube-safe: each change against the geometry it claims, and all off = the tube."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tubeavoid.avoider import Avoider
+from tubeavoid.guidance import ObstacleEstimate, TubeParams, tube_aiming_point
+from tubeavoid.guidance.registry import get_law
+from tubeavoid.guidance.selection import path_clearances
+from tubeavoid.guidance.tube_safe import escape_direction, tube_safe_aiming_point
+from tubeavoid.params import AllParams, TubeSafeParams
+
+GOAL = np.array([30.0, 0.0, 0.0])
+TUBE = TubeParams()
+SPEED = TUBE.speed_mps
+ALL_OFF = TubeSafeParams(
+    clearance_slack_m=0.0, goal_path_threats=False, lead_time_s=0.0, min_lookahead_s=0.0,
+    full_speed_escape=False, occlusion_coast_s=0.0, stale_scan_hold_s=0.0,
+)  # fmt: skip
+
+
+def _obs(p, v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0), radius=3.0):
+    return ObstacleEstimate(np.array(p, float), np.array(v, float), np.array(a, float), radius)
+
+
+def _arrays(obstacles):
+    P = np.array([o.position for o in obstacles])
+    V = np.array([o.velocity for o in obstacles])
+    A = np.array([o.acceleration for o in obstacles])
+    R = np.array([o.radius for o in obstacles])
+    return P, V, A, R
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.floats(8.0, 25.0), st.floats(-4.0, 4.0), st.floats(-3.0, 3.0),
+    st.floats(-3.0, 3.0), st.floats(1.5, 4.0),
+)  # fmt: skip
+def test_all_changes_off_is_the_paper_tube(x, y, vy, vz, radius):
+    obs = [_obs((x, y, 0.0), (0.0, vy, vz), radius=radius)]
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    a = tube_aiming_point(r, v, GOAL, obs, params=TUBE)
+    b = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=ALL_OFF)
+    assert a.avoid == b.avoid
+    if a.avoid:
+        np.testing.assert_array_equal(a.aiming_point, b.aiming_point)
+        assert a.fallback == b.fallback and a.n_pruned == b.n_pruned
+
+
+def test_goal_path_threat_keeps_avoiding_when_velocity_points_past():
+    """The vehicle flies 30 degrees left of a sphere that sits on the straight line
+    to the goal: eq. (4) along its velocity sees no threat, the goal flight does."""
+    obs = [_obs((12.0, 0.0, 0.0), radius=3.0)]
+    r = np.zeros(3)
+    v = SPEED * np.array([math.cos(math.radians(30)), -math.sin(math.radians(30)), 0.0])
+    assert not tube_aiming_point(r, v, GOAL, obs, params=TUBE).avoid
+    off = TubeSafeParams(goal_path_threats=False)
+    assert not tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=off).avoid
+    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams())
+    assert d.avoid and d.threat_indices == (0,)
+    P, V, A, R = _arrays(obs)
+    # the chosen flight clears r_s; flying to the goal would not
+    assert path_clearances(r, GOAL[None], P, V, A, R, SPEED, 0.05)[0] <= 0.0
+    assert path_clearances(r, d.aiming_point[None], P, V, A, R, SPEED, 0.05)[0] > 0.0
+
+
+def test_slack_is_kept_by_the_chosen_flight_and_lookahead_sets_its_length():
+    obs = [_obs((15.0, 6.0, 0.0), (0.0, -2.0, 0.0), radius=3.0)]
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    safe = TubeSafeParams(lead_time_s=0.0)
+    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=safe)
+    assert d.avoid and d.fallback is None
+    P, V, A, R = _arrays(obs)
+    clear = path_clearances(r, d.aiming_point[None], P, V, A, R, SPEED, 0.05)[0]
+    assert clear > safe.clearance_slack_m  # r_s plus the full slack
+    plain = tube_aiming_point(r, v, GOAL, obs, params=TUBE)
+    plain_clear = path_clearances(r, plain.aiming_point[None], P, V, A, R, SPEED, 0.05)[0]
+    assert plain_clear < clear  # the tube takes the candidate that just clears
+    assert np.linalg.norm(d.aiming_point - r) >= SPEED * safe.min_lookahead_s - 1e-9
+
+
+def test_slack_is_capped_by_the_current_clearance():
+    """0.3 m outside r_s, a 0.4 m slack would put the vehicle inside its own
+    inflated sphere; the cap keeps a decision that is not an escape."""
+    obs = [_obs((3.3 + 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), radius=3.0)]
+    r, v = np.zeros(3), np.array([0.5, 0.0, 0.0])
+    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams())
+    assert d.avoid and d.fallback != "escape"
+    P, V, A, R = _arrays(obs)
+    # the flight may not go deeper than 0.3 m - 1 cm above r_s... nor below r_s at all
+    clear = path_clearances(r + 0.3 * v, d.aiming_point[None], P, V, A, R, SPEED, 0.05)[0]
+    assert clear > 0.0
+
+
+def test_inside_r_s_the_escape_leaves_at_cruise_along_the_best_exit():
+    obs = [_obs((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), radius=3.0)]
+    r, v = np.zeros(3), np.zeros(3)
+    sp = TubeSafeParams()
+    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=sp)
+    assert d.fallback == "escape"
+    assert np.linalg.norm(d.aiming_point - r) == pytest.approx(SPEED * sp.escape_lead_s)
+    P, V, A, R = _arrays(obs)
+    u, score = escape_direction(r, v, P, V, A, R, SPEED, sp)
+    np.testing.assert_allclose(d.aiming_point, r + u * SPEED * sp.escape_lead_s)
+    # the obstacle comes from +x: the best exit runs away from it, and beats
+    # the other sampled directions by construction (checked against brute force)
+    assert u[0] < -0.5
+    t = np.arange(sp.escape_settle_s, sp.escape_horizon_s + 1e-9, 0.1)
+    best = -np.inf
+    for w in np.random.default_rng(0).normal(size=(200, 3)):
+        w /= np.linalg.norm(w)
+        path = r + v * np.minimum(t, sp.lead_time_s)[:, None] + np.outer(
+            np.maximum(t - sp.lead_time_s, 0.0) * SPEED, w
+        )
+        centres = P[0] + np.outer(t, V[0])
+        best = max(best, float(np.min(np.linalg.norm(path - centres, axis=1) - R[0])))
+    assert score >= best - 0.6  # the 256-direction grid is within its spacing of any direction
+    # the tube's own escape aims only 1 m beyond the surface
+    old = tube_aiming_point(r, v, GOAL, obs, params=TUBE)
+    assert np.linalg.norm(old.aiming_point - r) < np.linalg.norm(d.aiming_point - r)
+
+
+def test_pipeline_options_coast_longer_and_hold_on_stale_scans():
+    law = get_law("tube-safe")
+    p = law.pipeline_params(AllParams())
+    assert p.tracking.max_coast_s == TubeSafeParams().occlusion_coast_s == 2.0
+    assert p.tracking.stale_scan_hold_s == TubeSafeParams().stale_scan_hold_s
+    assert get_law("tube").pipeline_params(AllParams()).tracking.stale_scan_hold_s == 0.0
+
+    goal = np.array([30.0, 0.0, 0.0])
+    pos, vel = np.array([5.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])
+    for name, holds in (("tube-safe", True), ("tube", False)):
+        avoider = Avoider(algorithm=name)
+        avoider.step(0.0, np.zeros((0, 3)), pos, vel, goal)
+        outs = [avoider.step(0.05 * k, None, pos, vel, goal) for k in range(1, 10)]
+        stale = [o.stale for o in outs]
+        if holds:
+            # 0.3 s without a scan: the seventh lost period (t = 0.35 s) holds
+            assert stale == [False] * 6 + [True] * 3
+            np.testing.assert_array_equal(outs[-1].setpoint, pos)
+        else:
+            assert not any(stale)
+            np.testing.assert_array_equal(outs[-1].setpoint, goal)
+        out = avoider.step(0.5, np.zeros((0, 3)), pos, vel, goal)  # a scan again
+        assert not out.stale and np.array_equal(out.setpoint, goal)
