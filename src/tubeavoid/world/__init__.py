@@ -1,13 +1,36 @@
-"""World truth: obstacle motion and the simulated LiDAR (NED, SI units)."""
+"""World truth: obstacle motion, the static world (ground, poles, boxes) and the
+simulated LiDAR (NED, SI units)."""
 
 from tubeavoid.world.lidar import lidar_scan, ray_directions, ray_grid
 from tubeavoid.world.obstacles import ObstacleMotion, obstacle_positions, obstacle_radii
+from tubeavoid.world.static import (
+    CLUTTER_HIT,
+    GROUND_HIT,
+    Box,
+    Cylinder,
+    GroundPlane,
+    StaticPrimitive,
+    static_distances,
+    static_hit_code,
+    static_index,
+    static_separation,
+)
 
 __all__ = [
+    "CLUTTER_HIT",
+    "GROUND_HIT",
+    "Box",
+    "Cylinder",
+    "GroundPlane",
     "ObstacleMotion",
+    "StaticPrimitive",
     "lidar_scan",
     "obstacle_positions",
     "obstacle_radii",
     "ray_directions",
     "ray_grid",
+    "static_distances",
+    "static_hit_code",
+    "static_index",
+    "static_separation",
 ]

@@ -40,17 +40,36 @@ the sphere inside the range ball and within the incidence cutoff; the full
 azimuth circle when the disc covers a pole) are intersected with every sphere
 in range; duplicates from overlapping windows are removed. The result is exactly the all-rays result
 (``windowed=False``), in the same order (ray index, elevation-major).
+
+Static world (``statics=``, :mod:`tubeavoid.world.static`): the ground plane,
+vertical cylinders and yawed boxes are intersected exactly together with the
+spheres; each ray reports its nearest hit among all of them (a pole hides a
+sphere and a sphere a pole), and the incidence cutoff and range gate apply to
+every surface. Each surface is cast on its own window, which holds every ray
+that can HIT it within range (a grazing hit that does not return still
+occludes): for a sphere its angular disc, for a cylinder or a box the azimuth
+interval of its footprint times the elevations of its z range, for the ground
+the rows that reach it within range, all azimuths (about 45 % of the grid
+with the ground 3 m below at the default 20 m range, cast as whole rows; on
+flat ground the range is one value per row). Nearest hits are kept on a
+per-ray array of the grid. Hit codes in ``Scan.hit_index``: spheres
+``0 .. M-1``, clutter -1 (added by the loop), ground -2, ``statics[j]``
+otherwise ``-(3 + j)``. With ``statics`` None or empty the spheres-only path
+runs, unchanged; with statics, sphere ranges use the same arithmetic, so a
+sphere's points are bit-identical whenever no static hides them.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
 
 from tubeavoid.params import LidarParams
 from tubeavoid.types import Scan
+from tubeavoid.world.static import Box, Cylinder, GroundPlane, StaticPrimitive, static_hit_code
 
 __all__ = ["lidar_scan", "ray_grid", "ray_directions"]
 
@@ -245,6 +264,197 @@ def _cast(
     return ids, best_t.ravel().take(flat), hit_m, dirs
 
 
+def _rows_cols(
+    el_lo: float, el_hi: float, az_lo: float | None, az_hi: float | None, n_az: int, n_el: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and ascending columns of the rays with elevation in [el_lo, el_hi]
+    and azimuth in [az_lo, az_hi] (rad; None: the full circle), padded."""
+    step_el = math.pi / (n_el - 1)
+    lo = max(math.floor((el_lo - _WINDOW_PAD_RAD + 0.5 * math.pi) / step_el), 0)
+    hi = min(math.ceil((el_hi + _WINDOW_PAD_RAD + 0.5 * math.pi) / step_el), n_el - 1)
+    rows = np.arange(lo, hi + 1)
+    if az_lo is None or az_hi is None:
+        return rows, np.arange(n_az)
+    step_az = 2.0 * math.pi / n_az
+    j_lo = math.floor((az_lo - _WINDOW_PAD_RAD) / step_az)
+    j_hi = math.ceil((az_hi + _WINDOW_PAD_RAD) / step_az)
+    if j_hi - j_lo + 1 >= n_az:
+        return rows, np.arange(n_az)
+    return rows, np.sort(np.arange(j_lo, j_hi + 1) % n_az)
+
+
+def _prism_window(
+    static: Cylinder | Box, o: np.ndarray, n_az: int, n_el: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of every ray that can hit a vertical prism (a
+    cylinder or a yawed box): its footprint's azimuth interval (exact for a
+    convex footprint seen from outside) times the elevations spanned by its z
+    range over the footprint's nearest and farthest horizontal distances."""
+    if isinstance(static, Cylinder):
+        cx, cy = static.base[0] - o[0], static.base[1] - o[1]
+        d_h = math.hypot(cx, cy)
+        rho_min, rho_max = max(d_h - static.radius, 0.0), d_h + static.radius
+        if d_h > static.radius:
+            az_c = math.atan2(cy, cx)
+            w = math.asin(static.radius / d_h)
+            az_lo, az_hi = az_c - w, az_c + w
+        else:
+            az_lo = az_hi = None
+    else:
+        corners = static.corners_xy() - o[:2]
+        rho_max = float(np.max(np.hypot(corners[:, 0], corners[:, 1])))
+        c, s = math.cos(math.radians(static.yaw_deg)), math.sin(math.radians(static.yaw_deg))
+        rx, ry = o[0] - static.center[0], o[1] - static.center[1]
+        qx = abs(c * rx + s * ry) - 0.5 * static.size[0]
+        qy = abs(-s * rx + c * ry) - 0.5 * static.size[1]
+        rho_min = math.hypot(max(qx, 0.0), max(qy, 0.0))
+        if rho_min > 0.0:
+            # Seen from outside, a convex polygon spans less than pi in
+            # azimuth, its extremes at vertices.
+            az_c = math.atan2(-ry, -rx)
+            rel = np.arctan2(corners[:, 1], corners[:, 0]) - az_c
+            rel = (rel + math.pi) % (2.0 * math.pi) - math.pi
+            az_lo, az_hi = az_c + float(rel.min()), az_c + float(rel.max())
+        else:
+            az_lo = az_hi = None
+    z_top, z_bot = static.z_range
+    up_top, up_bot = o[2] - z_top, o[2] - z_bot  # heights above the sensor, m
+    el_hi = math.atan2(up_top, rho_min if up_top >= 0.0 else rho_max)
+    el_lo = math.atan2(up_bot, rho_max if up_bot >= 0.0 else rho_min)
+    return _rows_cols(el_lo, el_hi, az_lo, az_hi, n_az, n_el)
+
+
+def _block_dirs(
+    rows: np.ndarray, cols: np.ndarray, grid: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Direction components of a rows x cols block (dz broadcast by row)."""
+    _, _, cos_az, sin_az, cos_el, sin_el = grid
+    ce = cos_el[rows][:, None]
+    return ce * cos_az[cols][None, :], ce * sin_az[cols][None, :], -sin_el[rows][:, None]
+
+
+def _cast_with_statics(
+    o: np.ndarray,
+    rel: np.ndarray,
+    dist: np.ndarray,
+    rad: np.ndarray,
+    c2: np.ndarray,
+    active: np.ndarray,
+    statics: list[StaticPrimitive],
+    grid: tuple[np.ndarray, ...],
+    range_m: float,
+    cos_inc_min: float,
+    windowed: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest returning hit of every ray among spheres and static primitives.
+
+    Each surface is intersected with the rays of its own window, which holds
+    every ray that can HIT it within range (not only those that return, so
+    that grazing hits occlude what lies behind them); the nearest hit of each
+    ray is kept on a dense per-ray array of the whole grid. Returns the
+    ranges (m), hit codes and unit directions (NED) of the returning rays, in
+    ray order.
+    """
+    _, _, cos_az, sin_az, cos_el, sin_el = grid
+    n_az, n_el = cos_az.size, cos_el.size
+    all_rows, all_cols = np.arange(n_el), np.arange(n_az)
+    best_t = np.full(n_az * n_el, np.inf)
+    best_code = np.zeros(n_az * n_el, dtype=np.int64)
+    best_ret = np.zeros(n_az * n_el, dtype=bool)
+
+    def merge(rows, cols, t, ret, code):
+        ids = (rows[:, None] * n_az + cols[None, :]).ravel()
+        t = np.broadcast_to(t, (rows.size, cols.size)).ravel()
+        sel = np.flatnonzero(t <= range_m)
+        ids, t = ids.take(sel), t.take(sel)
+        better = t < best_t.take(ids)
+        w = ids[better]
+        best_t[w] = t[better]
+        best_code[w] = code
+        best_ret[w] = np.broadcast_to(ret, (rows.size, cols.size)).ravel().take(sel)[better]
+
+    # The ground first: its block is most of the lower hemisphere, written
+    # without comparison while the grid is still empty.
+    first = True
+    for j, s in enumerate(statics):
+        if not isinstance(s, GroundPlane):
+            continue
+        nx, ny, nz = s.normal
+        h = nx * o[0] + ny * o[1] + nz * o[2] + s.offset_m  # sensor height above it, m
+        if not 0.0 < h < range_m:
+            continue  # sensor on or below the ground (ignored), or ground out of range
+        # Largest -n.d over a row's azimuths is sin(slope - el): rows that can
+        # hit within range have it >= h / range_m.
+        slope = math.radians(s.slope_deg)
+        reach = math.sin(slope) * cos_el - math.cos(slope) * sin_el
+        rows = np.flatnonzero(reach >= h / range_m - 1e-12) if windowed else all_rows
+        if rows.size == 0:
+            continue
+        rows = np.arange(rows[0], rows[-1] + 1)
+        if s.slope_deg == 0.0:
+            cos_i = -sin_el[rows]  # -n . d, row by row
+            with np.errstate(divide="ignore"):
+                t_row = np.where(cos_i > 0.0, h / np.where(cos_i > 0.0, cos_i, 1.0), np.inf)
+            t = np.repeat(t_row, n_az)
+            ret = np.repeat(cos_i >= cos_inc_min, n_az)
+        else:
+            dx, dy, dz = _block_dirs(rows, all_cols, grid)
+            t, cos_i = s._entry(o, dx, dy, dz)
+            t, ret = t.ravel(), (cos_i >= cos_inc_min).ravel()
+        code = static_hit_code(j, s)
+        if first:
+            sl = slice(rows[0] * n_az, (rows[-1] + 1) * n_az)
+            best_t[sl] = t
+            best_ret[sl] = ret
+            best_code[sl] = code
+            first = False
+        else:
+            merge(rows, all_cols, t, ret, code)
+
+    for k in active:
+        if windowed:
+            # Every ray that hits the sphere within range (sin_inc = 1).
+            rows, cols = _window(rel[k], float(dist[k]), float(rad[k]), range_m, 1.0, n_az, n_el)
+        else:
+            rows, cols = all_rows, all_cols
+        dx, dy, dz = _block_dirs(rows, cols, grid)
+        cx, cy, cz = rel[k]
+        # Same arithmetic as _cast, so sphere ranges are bit-identical.
+        b = dx * cx
+        b += dy * cy
+        b += dz * cz
+        disc = b * b
+        disc -= c2[k]
+        hit = (disc >= 0.0) & (b > 0.0)
+        sq = np.sqrt(disc, out=np.zeros(b.shape), where=hit)
+        b += sq
+        t = np.divide(c2[k], b, out=np.full(b.shape, np.inf), where=hit)
+        merge(rows, cols, t, sq >= cos_inc_min * rad[k], int(k))
+
+    for j, s in enumerate(statics):
+        if isinstance(s, GroundPlane):
+            continue
+        sd = s._distance_scalar(float(o[0]), float(o[1]), float(o[2]))
+        if not 0.0 < sd < range_m:
+            continue  # sensor inside (ignored) or the solid wholly out of range
+        rows, cols = _prism_window(s, o, n_az, n_el) if windowed else (all_rows, all_cols)
+        dx, dy, dz = _block_dirs(rows, cols, grid)
+        t, cos_i = s._entry(o, dx, dy, dz)
+        merge(rows, cols, t, cos_i >= cos_inc_min, static_hit_code(j, s))
+
+    # Pole rows hold a single ray (azimuth 0).
+    best_ret[1:n_az] = False
+    best_ret[(n_el - 1) * n_az + 1 :] = False
+    flat = np.flatnonzero(best_ret & (best_t <= range_m))
+    i_el, i_az = np.divmod(flat, n_az)
+    d = np.empty((flat.size, 3))
+    ce = cos_el.take(i_el)
+    d[:, 0] = ce * cos_az.take(i_az)
+    d[:, 1] = ce * sin_az.take(i_az)
+    d[:, 2] = -sin_el.take(i_el)
+    return best_t.take(flat), best_code.take(flat), d
+
+
 def lidar_scan(
     origin: np.ndarray,
     centers: np.ndarray,
@@ -254,6 +464,7 @@ def lidar_scan(
     rng: np.random.Generator | None = None,
     *,
     windowed: bool = True,
+    statics: Sequence[StaticPrimitive] | None = None,
 ) -> Scan:
     """Scan spherical obstacles from one sensor position.
 
@@ -273,16 +484,25 @@ def lidar_scan(
         Source of range noise and dropout; required when
         ``params.range_noise_std_m`` or ``params.dropout_prob`` is non-zero.
     windowed : bool
-        Cast only the rays in the angular windows of the spheres (default).
-        False casts every ray of the grid; the result is identical and much
-        slower (for validation).
+        Cast only the rays in the angular windows of the spheres and statics
+        (default). False casts every ray of the grid; the result is identical
+        and much slower (for validation).
+    statics : sequence of GroundPlane, Cylinder or Box, optional
+        Static world (:mod:`tubeavoid.world.static`), intersected exactly
+        with the spheres: nearest hit wins, the incidence cutoff and range
+        gate apply to every surface. None (default) or empty: spheres only,
+        the same result as without the argument. A static containing the
+        sensor (signed distance <= 0; for the ground: sensor on or below it)
+        is ignored, as a sphere is.
 
     Returns
     -------
     Scan
         Points in the NED world frame (m), ordered by ray index, with
         ``hit_index`` the index into ``centers`` of the sphere each point
-        lies on.
+        lies on, -2 (:data:`~tubeavoid.world.static.GROUND_HIT`) for a point
+        on a ground plane and ``-(3 + j)`` for a point on ``statics[j]``
+        (:func:`~tubeavoid.world.static.static_hit_code`).
 
     Raises
     ------
@@ -326,6 +546,12 @@ def lidar_scan(
     active = np.flatnonzero((c2 > 0.0) & (dist - rad < range_m))
     rel_a, c2_a, rad_a = rel[active], c2[active], rad[active]
 
+    if statics:
+        t, m, d = _cast_with_statics(
+            o, rel, dist, rad, c2, active, list(statics), grid, range_m, cos_inc, windowed
+        )
+        return _finish(o, t, m, d, sigma, p_drop, range_m, rng, time_s)
+
     ids_l, t_l, m_l, d_l = [], [], [], []
     if active.size:
         if windowed:
@@ -358,6 +584,21 @@ def lidar_scan(
         m = np.zeros(0, dtype=np.int64)
         d = np.zeros((0, 3))
 
+    return _finish(o, t, m, d, sigma, p_drop, range_m, rng, time_s)
+
+
+def _finish(
+    o: np.ndarray,
+    t: np.ndarray,
+    m: np.ndarray,
+    d: np.ndarray,
+    sigma: float,
+    p_drop: float,
+    range_m: float,
+    rng: np.random.Generator | None,
+    time_s: float,
+) -> Scan:
+    """Range noise, dropout and the points of the returns (ray order)."""
     n = t.size
     keep = None
     if sigma > 0.0:
