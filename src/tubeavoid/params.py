@@ -464,3 +464,85 @@ class AllParams:
         ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
         v = self.guidance.v_avg
         return self.control.cruise_speed_mps if v is None else v
+
+
+@dataclass(frozen=True)
+class GroundSegmentationParams:
+    """Ground segmentation of one scan (:func:`tubeavoid.perception.segment_ground`).
+
+    A plane is fitted to the points alone: RANSAC hypotheses (point triplets
+    whose normal is within ``max_tilt_deg`` of the vertical, plus horizontal
+    planes at the densest and the lowest dense height-histogram bins) scored
+    on a random subsample, refined by total least squares, then every point
+    at most ``max_height_m`` above the plane is ground. The ground is the
+    support of the scene: a plane with many points below it (the top of a
+    sphere, a roof seen from above) is not the ground.
+    """
+
+    max_height_m: float = 0.08
+    """A point at most this far above the fitted plane is ground, m (every
+    point below it too). Range noise is along the ray, so a ground point's
+    height error is sigma |sin el| <= sigma: 0.08 m is 4 sigma of 0.02 m
+    noise (ground points left out: 3e-5). Obstacles standing on the ground
+    lose the points of their lowest 0.08 m; for a pole seen at 5-15 m from 3-5
+    m above the ground that is under 1 % of its points (a point per unit
+    height falls off as cos^2 el), and the lowest cap of a sphere resting on
+    the ground faces away from a sensor above it."""
+    max_range_residual_m: float = 0.08
+    """With the sensor position known, a point above the plane is ground only
+    if it lies at most this far before the plane along its own ray, m (and at
+    most ``max_height_m`` above it). Range noise is along the ray, so this
+    is the natural test: 4 sigma of 0.02 m noise at every elevation, while a
+    point h above the ground seen at depression e lies h / sin(e) before the
+    plane: seen at 15 degrees, an obstacle standing on the ground loses only
+    its lowest 0.021 m instead of 0.08 m."""
+    fit_band_m: float = 0.25
+    """Half-width of the inlier band while hypotheses are scored and the
+    plane is refined, m: wider than ``max_height_m`` so that a hypothesis from
+    three noisy points (tilt error up to about 0.8 degrees at 17 m) still
+    collects the far ground."""
+    max_tilt_deg: float = 12.0
+    """Largest angle between the plane's normal and the vertical, degrees:
+    slopes of a few degrees pass with a margin, walls (90) never."""
+    min_points: int = 50
+    """Fewer points in the final band (within ``max_height_m`` of the plane):
+    no ground. Clutter planes of a few points are not the ground; the ground
+    3-10 m below returns tens of thousands."""
+    max_below_fraction: float = 0.05
+    """A plane with more points farther than ``fit_band_m`` below it than
+    this fraction of its inliers is not the ground (a sphere's top, a roof
+    seen from above). 5 %: 1000 clutter points per scan put about 400 below a
+    ground 3 m down, 0.5 % of its 86,000 returns."""
+    ransac_hypotheses: int = 64
+    """Triplets drawn. With 70 % of the points on the ground, a triplet is all
+    ground with probability 0.34: the chance that none of 64 is, 3e-12; the
+    histogram hypotheses cover a scan where the ground is a minority."""
+    sample_points: int = 1024
+    """Random subsample on which hypotheses are scored (with replacement);
+    the score's relative error is about 1 / sqrt(inliers)."""
+    refine_points: int = 8192
+    """Random subsample on which the plane is refined by total least squares;
+    its normal error is well under 0.01 degree at 0.02 m noise."""
+    refine_iterations: int = 3
+    """Total-least-squares passes in the ``fit_band_m`` band before the final
+    pass in the ``max_height_m`` band."""
+    seed: int = 0
+    """Seed of the sampler's own numpy Generator (no global random state):
+    the same points give the same segmentation."""
+
+    def __post_init__(self) -> None:
+        _check_int(self, "min_points", "ransac_hypotheses", "sample_points",
+                   "refine_points", "refine_iterations", "seed")
+        _check_ranges(self, {
+            "max_height_m": _POS, "max_range_residual_m": _POS, "fit_band_m": _POS,
+            "max_tilt_deg": (0.0, 45.0, False),
+            "min_points": (3, 1e12, True), "max_below_fraction": (0.0, 1.0, True),
+            "ransac_hypotheses": (1, 1e6, True), "sample_points": (3, 1e9, True),
+            "refine_points": (3, 1e9, True), "refine_iterations": (0, 100, True),
+            "seed": (0, 2**63 - 1, True),
+        })
+        if self.fit_band_m < self.max_height_m:
+            raise ValueError(
+                "GroundSegmentationParams.fit_band_m must be >= max_height_m, "
+                f"got {self.fit_band_m!r} < {self.max_height_m!r}"
+            )

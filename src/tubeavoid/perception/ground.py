@@ -1,0 +1,252 @@
+"""Ground segmentation: split one scan's points into the ground and the rest.
+
+From the points alone (NED world frame, m): a plane fitted by RANSAC with a
+deterministic sampler, refined by total least squares, then every point at
+most ``max_height_m`` above the plane (and every point below it) is ground.
+The remaining points go to clustering; the plane is the floor for guidance.
+
+1. Hypotheses, scored on a random subsample of ``sample_points`` points: the
+   planes through ``ransac_hypotheses`` random point triplets whose normal
+   lies within ``max_tilt_deg`` of the vertical, and two horizontal planes
+   seeded from a height histogram (the densest bin and the lowest bin with
+   at least a tenth of its count), so a flat ground is proposed even when
+   it holds a minority of the points.
+2. Score: points within ``fit_band_m`` of the plane minus four times the
+   points farther than that below it (the ground supports the scene: nothing
+   lies below it, whereas the top of a sphere or a roof has the rest of the
+   scene below).
+3. The best plane is refined by total least squares (the normal is the
+   covariance's smallest eigenvector) on the points of a random subsample of
+   ``refine_points`` within ``fit_band_m`` of it, ``refine_iterations`` times,
+   then once on those within ``max_height_m``.
+4. Accepted only if its normal is within ``max_tilt_deg`` of the vertical, at
+   least ``min_points`` points lie within ``max_height_m`` of it, at most
+   ``max_below_fraction`` of that number lie farther than ``fit_band_m`` below
+   it, and the sensor (when given) is above it. Otherwise: no ground.
+
+Randomness comes from a ``numpy.random.Generator`` seeded with
+``params.seed`` at every call (or the one passed in): the same points give
+the same result, and no global random state is touched.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tubeavoid.params import GroundSegmentationParams
+
+__all__ = ["GroundSegmentation", "segment_ground"]
+
+# Weight of the points below a hypothesis in its score (step 2).
+_BELOW_WEIGHT = 4.0
+
+
+@dataclass(frozen=True)
+class GroundSegmentation:
+    """Ground points of one scan and the fitted ground plane.
+
+    Attributes
+    ----------
+    mask : ndarray, shape (N,), bool
+        True for ground points (all False when no ground was found).
+    normal : ndarray, shape (3,), or None
+        Unit normal of the plane, pointing up (NED: ``normal[2] < 0``); None
+        when no ground was found.
+    offset_m : float or None
+        ``d`` in ``height = normal . p + d``: the signed height of a point p
+        (NED, m) above the plane, m.
+    inlier_count : int
+        Points within ``max_height_m`` of the plane (the final fit's support);
+        0 when no ground was found.
+    """
+
+    mask: np.ndarray
+    normal: np.ndarray | None
+    offset_m: float | None
+    inlier_count: int
+
+    @property
+    def found(self) -> bool:
+        """Whether a ground plane was found."""
+        return self.normal is not None
+
+    @property
+    def tilt_deg(self) -> float | None:
+        """Angle between the plane's normal and the vertical, degrees."""
+        if self.normal is None:
+            return None
+        return math.degrees(math.acos(min(1.0, -float(self.normal[2]))))
+
+    def height_above(self, points: np.ndarray) -> np.ndarray:
+        """Signed height of points above the plane, m (negative below).
+
+        Parameters
+        ----------
+        points : array_like, shape (N, 3) or (3,)
+            NED, m.
+
+        Raises
+        ------
+        ValueError
+            When no ground was found.
+        """
+        if self.normal is None or self.offset_m is None:
+            raise ValueError("no ground plane was found")
+        p = np.asarray(points, dtype=float)
+        return p @ self.normal + self.offset_m
+
+    def floor_z(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray | float:
+        """Ground z (NED, m) below the horizontal position(s) ``(x, y)``, m."""
+        if self.normal is None or self.offset_m is None:
+            raise ValueError("no ground plane was found")
+        nx, ny, nz = self.normal
+        return -(self.offset_m + np.multiply(x, nx) + np.multiply(y, ny)) / nz
+
+    @property
+    def n_ground(self) -> int:
+        """Number of ground points."""
+        return int(np.count_nonzero(self.mask))
+
+
+def _no_ground(n: int) -> GroundSegmentation:
+    return GroundSegmentation(np.zeros(n, dtype=bool), None, None, 0)
+
+
+def _heights(p: np.ndarray, n: np.ndarray, d: float) -> np.ndarray:
+    """``p . n + d`` by columns: one pass each, no threaded BLAS call (a
+    matrix-vector product waits for a busy core on a loaded machine)."""
+    h = p[:, 0] * n[0]
+    h += p[:, 1] * n[1]
+    h += p[:, 2] * n[2]
+    h += d
+    return h
+
+
+def _tls_plane(p: np.ndarray) -> tuple[np.ndarray, float]:
+    """Total-least-squares plane of points: (unit normal up, offset)."""
+    c = p.mean(axis=0)
+    q = p - c
+    cols = (q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy())
+    cov = np.empty((3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            cov[i, j] = cov[j, i] = float(np.dot(cols[i], cols[j]))
+    _, vecs = np.linalg.eigh(cov)
+    n = vecs[:, 0]
+    if n[2] > 0.0:
+        n = -n
+    return n, float(-n @ c)
+
+
+def segment_ground(
+    points: np.ndarray,
+    params: GroundSegmentationParams = GroundSegmentationParams(),  # noqa: B008 (frozen)
+    sensor_origin: np.ndarray | None = None,
+    rng: np.random.Generator | None = None,
+) -> GroundSegmentation:
+    """Find the ground plane of one scan and the points that lie on it.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Scan points, NED world frame, m.
+    params : GroundSegmentationParams
+        Thresholds and sampler sizes (module docstring).
+    sensor_origin : array_like, shape (3,), optional
+        Sensor position, NED, m. When given, a plane is the ground only if
+        the sensor is more than ``max_height_m`` above it, and a point above
+        the plane is ground only if it lies at most ``max_range_residual_m``
+        before the plane along its ray (range noise is along the ray).
+    rng : numpy.random.Generator, optional
+        Sampler; by default ``numpy.random.default_rng(params.seed)``, new at
+        every call (deterministic).
+
+    Returns
+    -------
+    GroundSegmentation
+        The ground mask and plane, or "no ground" (``found`` False, mask all
+        False).
+    """
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {p.shape}")
+    o = None
+    if sensor_origin is not None:
+        o = np.asarray(sensor_origin, dtype=float).reshape(-1)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise ValueError("sensor_origin must be a finite 3-vector")
+    n = p.shape[0]
+    if n < max(params.min_points, 3):
+        return _no_ground(n)
+    if rng is None:
+        rng = np.random.default_rng(params.seed)
+    band = float(params.fit_band_m)
+    h_max = float(params.max_height_m)
+    cos_tilt = math.cos(math.radians(params.max_tilt_deg))
+
+    # 1. Hypotheses, scored on a subsample.
+    s = p if n <= params.sample_points else p[rng.integers(0, n, params.sample_points)]
+    tri = s[rng.integers(0, s.shape[0], (params.ransac_hypotheses, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.sqrt(np.einsum("ij,ij->i", normals, normals))
+    ok = norm > 1e-9
+    normals = normals[ok] / norm[ok, None]
+    normals *= np.where(normals[:, 2] > 0.0, -1.0, 1.0)[:, None]  # up: n_z < 0
+    keep = -normals[:, 2] >= cos_tilt
+    normals = normals[keep]
+    offsets = -np.einsum("ij,ij->i", normals, tri[ok][keep, 0])
+    # Height histogram (NED z) of the subsample: two horizontal seeds.
+    z = s[:, 2]
+    counts, edges = np.histogram(z, bins=np.arange(z.min(), z.max() + 4.0 * band, 2.0 * band))
+    densest = int(np.argmax(counts))
+    lowest = int(np.flatnonzero(counts >= 0.1 * counts[densest])[-1])  # largest z
+    seeds_z = 0.5 * (edges[[densest, lowest]] + edges[[densest + 1, lowest + 1]])
+    normals = np.vstack([normals, np.tile([0.0, 0.0, -1.0], (2, 1))])
+    offsets = np.concatenate([offsets, seeds_z])  # height = -z + z_seed
+
+    # 2. Scores: support minus a penalty for the points below.
+    h = s[:, 0:1] * normals[:, 0]
+    h += s[:, 1:2] * normals[:, 1]
+    h += s[:, 2:3] * normals[:, 2]
+    h += offsets
+    inl = np.count_nonzero(np.abs(h) <= band, axis=0)
+    below = np.count_nonzero(h < -band, axis=0)
+    best = int(np.argmax(inl - _BELOW_WEIGHT * below))
+    nrm, off = normals[best], float(offsets[best])
+
+    # 3. Refinement by total least squares.
+    r = p if n <= params.refine_points else p[rng.integers(0, n, params.refine_points)]
+    for k in range(params.refine_iterations + 1):
+        width = band if k < params.refine_iterations else h_max
+        sel = np.abs(_heights(r, nrm, off)) <= width
+        if np.count_nonzero(sel) < 3:
+            return _no_ground(n)
+        nrm, off = _tls_plane(r[sel])
+
+    # 4. Acceptance, then the ground points.
+    if -nrm[2] < cos_tilt:
+        return _no_ground(n)
+    if o is not None:
+        h_o = float(o @ nrm + off)  # sensor height above the plane, m
+        if not h_o > h_max:
+            return _no_ground(n)
+    height = _heights(p, nrm, off)
+    inliers = int(np.count_nonzero(np.abs(height) <= h_max))
+    n_below = int(np.count_nonzero(height < -band))
+    if inliers < params.min_points or n_below > params.max_below_fraction * inliers:
+        return _no_ground(n)
+    mask = height <= h_max
+    if o is not None:
+        # Along the ray from the sensor, a point of height h > 0 lies
+        # rho h / (h_o - h) before the plane (rho: its range).
+        cand = np.flatnonzero(mask & (height > 0.0))
+        hc = height[cand]
+        q = p[cand] - o
+        rho = np.sqrt(np.einsum("ij,ij->i", q, q))
+        mask[cand] = rho * hc <= params.max_range_residual_m * (h_o - hc)
+    nrm = nrm.copy()
+    nrm.flags.writeable = False
+    return GroundSegmentation(mask, nrm, off, inliers)
