@@ -13,10 +13,12 @@ from tubeavoid.perception.bounding import (
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
+from tubeavoid.perception.ground import GroundSegmentation, segment_ground
 from tubeavoid.perception.pipeline import PerceptionOutput, bound_point_sets, perceive
 
 __all__ = [
     "BoundingSphere",
+    "GroundSegmentation",
     "PerceptionOutput",
     "bound_point_sets",
     "SphereFit",
@@ -26,5 +28,6 @@ __all__ = [
     "fit_sphere",
     "group_by_label",
     "perceive",
+    "segment_ground",
     "surface_fragment_groups",
 ]
