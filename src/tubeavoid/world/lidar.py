@@ -96,6 +96,21 @@ def _grid(az_res_deg: float, el_res_deg: float) -> tuple[np.ndarray, ...]:
     return arrays
 
 
+@lru_cache(maxsize=4)
+def _grid_dirs(az_res_deg: float, el_res_deg: float) -> np.ndarray:
+    """Unit direction of every (row, column) of the grid, shape (n_el * n_az, 3),
+    NED, by ray index; the same products as the casts, so the same bits."""
+    _, _, cos_az, sin_az, cos_el, sin_el = _grid(az_res_deg, el_res_deg)
+    n_az, n_el = cos_az.size, cos_el.size
+    dirs = np.empty((n_el, n_az, 3))
+    dirs[:, :, 0] = cos_el[:, None] * cos_az[None, :]
+    dirs[:, :, 1] = cos_el[:, None] * sin_az[None, :]
+    dirs[:, :, 2] = -sin_el[:, None]
+    dirs = dirs.reshape(n_el * n_az, 3)
+    dirs.flags.writeable = False
+    return dirs
+
+
 def ray_grid(params: LidarParams) -> tuple[np.ndarray, np.ndarray]:
     """Azimuth and elevation grids of the scanner.
 
@@ -345,6 +360,8 @@ def _cast_with_statics(
     range_m: float,
     cos_inc_min: float,
     windowed: bool,
+    az_res_deg: float,
+    el_res_deg: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nearest returning hit of every ray among spheres and static primitives.
 
@@ -357,9 +374,10 @@ def _cast_with_statics(
     """
     _, _, cos_az, sin_az, cos_el, sin_el = grid
     n_az, n_el = cos_az.size, cos_el.size
+    dirs_grid = _grid_dirs(az_res_deg, el_res_deg)
     all_rows, all_cols = np.arange(n_el), np.arange(n_az)
     best_t = np.full(n_az * n_el, np.inf)
-    best_code = np.zeros(n_az * n_el, dtype=np.int64)
+    best_code = np.empty(n_az * n_el, dtype=np.int64)  # read only where a hit was written
     best_ret = np.zeros(n_az * n_el, dtype=bool)
 
     def merge(rows, cols, t, ret, code):
@@ -446,12 +464,7 @@ def _cast_with_statics(
     best_ret[1:n_az] = False
     best_ret[(n_el - 1) * n_az + 1 :] = False
     flat = np.flatnonzero(best_ret & (best_t <= range_m))
-    i_el, i_az = np.divmod(flat, n_az)
-    d = np.empty((flat.size, 3))
-    ce = cos_el.take(i_el)
-    d[:, 0] = ce * cos_az.take(i_az)
-    d[:, 1] = ce * sin_az.take(i_az)
-    d[:, 2] = -sin_el.take(i_el)
+    d = dirs_grid.take(flat, axis=0)
     return best_t.take(flat), best_code.take(flat), d
 
 
@@ -548,7 +561,8 @@ def lidar_scan(
 
     if statics:
         t, m, d = _cast_with_statics(
-            o, rel, dist, rad, c2, active, list(statics), grid, range_m, cos_inc, windowed
+            o, rel, dist, rad, c2, active, list(statics), grid, range_m, cos_inc, windowed,
+            float(params.azimuth_resolution_deg), float(params.elevation_resolution_deg),
         )
         return _finish(o, t, m, d, sigma, p_drop, range_m, rng, time_s)
 
@@ -607,8 +621,10 @@ def _finish(
     if p_drop > 0.0:
         kept = rng.random(n) >= p_drop
         keep = kept if keep is None else keep & kept
-    if keep is not None:
-        t, m, d = t[keep], m[keep], d[keep]
+    if keep is not None and not keep.all():
+        # take() on indices: much faster than boolean indexing of (n, 3).
+        idx = np.flatnonzero(keep)
+        t, m, d = t.take(idx), m.take(idx), d.take(idx, axis=0)
     # In place (d is this scan's own array): points = o + t d.
     points = np.multiply(d, t[:, None], out=d)
     points += o
