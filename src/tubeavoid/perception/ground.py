@@ -125,15 +125,15 @@ def _heights(p: np.ndarray, n: np.ndarray, d: float) -> np.ndarray:
     return h
 
 
-def _tls_plane(p: np.ndarray) -> tuple[np.ndarray, float]:
-    """Total-least-squares plane of points: (unit normal up, offset)."""
-    c = p.mean(axis=0)
-    q = p - c
-    cols = (q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy())
+def _tls_plane(cols: np.ndarray) -> tuple[np.ndarray, float]:
+    """Total-least-squares plane of points given as rows x, y, z (shape (3, M)):
+    (unit normal up, offset)."""
+    c = cols.mean(axis=1)
+    q = cols - c[:, None]
     cov = np.empty((3, 3))
     for i in range(3):
         for j in range(i, 3):
-            cov[i, j] = cov[j, i] = float(np.dot(cols[i], cols[j]))
+            cov[i, j] = cov[j, i] = float(np.dot(q[i], q[j]))
     _, vecs = np.linalg.eigh(cov)
     n = vecs[:, 0]
     if n[2] > 0.0:
@@ -219,12 +219,17 @@ def segment_ground(
 
     # 3. Refinement by total least squares.
     r = p if n <= params.refine_points else p[rng.integers(0, n, params.refine_points)]
+    r_t = np.ascontiguousarray(r.T)  # rows x, y, z: contiguous gathers
     for k in range(params.refine_iterations + 1):
         width = band if k < params.refine_iterations else h_max
-        sel = np.abs(_heights(r, nrm, off)) <= width
-        if np.count_nonzero(sel) < 3:
+        h_r = r_t[0] * nrm[0]
+        h_r += r_t[1] * nrm[1]
+        h_r += r_t[2] * nrm[2]
+        h_r += off
+        sel = np.flatnonzero(np.abs(h_r) <= width)
+        if sel.size < 3:
             return _no_ground(n)
-        nrm, off = _tls_plane(r[sel])
+        nrm, off = _tls_plane(r_t.take(sel, axis=1))
 
     # 4. Acceptance, then the ground points.
     if -nrm[2] < cos_tilt:
@@ -243,8 +248,8 @@ def segment_ground(
         # Along the ray from the sensor, a point of height h > 0 lies
         # rho h / (h_o - h) before the plane (rho: its range).
         cand = np.flatnonzero(mask & (height > 0.0))
-        hc = height[cand]
-        q = p[cand] - o
+        hc = height.take(cand)
+        q = p.take(cand, axis=0) - o
         rho = np.sqrt(np.einsum("ij,ij->i", q, q))
         mask[cand] = rho * hc <= params.max_range_residual_m * (h_o - hc)
     nrm = nrm.copy()
