@@ -481,13 +481,16 @@ class GroundSegmentationParams:
 
     max_height_m: float = 0.08
     """A point at most this far above the fitted plane is ground, m (every
-    point below it too). Range noise is along the ray, so a ground point's
-    height error is sigma |sin el| <= sigma: 0.08 m is 4 sigma of 0.02 m
-    noise (ground points left out: 3e-5). Obstacles standing on the ground
-    lose the points of their lowest 0.08 m; for a pole seen at 5-15 m from 3-5
-    m above the ground that is under 1 % of its points (a point per unit
-    height falls off as cos^2 el), and the lowest cap of a sphere resting on
-    the ground faces away from a sensor above it."""
+    point below it too); with the sensor position known, also the
+    along-ray test of ``max_range_residual_m``. Range noise is along the ray,
+    so a ground point's height error is sigma |sin el| <= sigma: 0.08 m is 4
+    sigma of 0.02 m noise. Obstacles standing on the ground lose the points
+    of their lowest few centimetres; the lowest cap of a sphere resting on the
+    ground faces away from a sensor above it. Measured on 48 scans (ground
+    3/5/10 m below, flat or 3 degrees, noise 0 or 0.02 m, a resting sphere,
+    a pole 4-14 m tall at 4-14 m, a free sphere): at most 0.32 % of the
+    non-ground points taken as ground, at most 0.69 % of a pole, none of a
+    sphere, at most 7 ground points of about 85,000 left out."""
     max_range_residual_m: float = 0.08
     """With the sensor position known, a point above the plane is ground only
     if it lies at most this far before the plane along its own ray, m (and at

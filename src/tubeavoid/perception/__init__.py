@@ -15,6 +15,7 @@ from tubeavoid.perception.bounding import (
 from tubeavoid.perception.clustering import cluster_points
 from tubeavoid.perception.ground import GroundSegmentation, segment_ground
 from tubeavoid.perception.pipeline import PerceptionOutput, bound_point_sets, perceive
+from tubeavoid.perception.split import split_cluster
 
 __all__ = [
     "BoundingSphere",
@@ -29,5 +30,6 @@ __all__ = [
     "group_by_label",
     "perceive",
     "segment_ground",
+    "split_cluster",
     "surface_fragment_groups",
 ]
