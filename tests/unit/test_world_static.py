@@ -503,3 +503,55 @@ def test_sensor_below_ground_or_inside_static_ignores_it():
     s = lidar_scan(origin, [[10.0, 0.0, 0.0]], [1.0], P, statics=[box, GroundPlane(-1.0)])
     ref = lidar_scan(origin, [[10.0, 0.0, 0.0]], [1.0], P)
     np.testing.assert_array_equal(s.points, ref.points)
+
+
+# ---------------------------------------------------------------- scenario tables
+
+
+ISSUE_EXAMPLE = """
+[world]
+ground_z_m = 5.0              # flat ground, NED: 5 m below the start
+[[static]]
+type = "cylinder"             # a pole or a tree, standing on base
+base = [15.0, 1.0, 5.0]       # NED, m
+radius = 0.3
+height = 12.0
+[[static]]
+type = "box"                  # a building or a wall
+center = [25.0, -6.0, 0.0]
+size = [4.0, 0.5, 10.0]       # m, along x, y, z before yaw
+yaw_deg = 30.0
+"""
+
+
+def test_scenario_tables_of_the_issue():
+    import tomllib
+
+    from tubeavoid.world import ground_from_world, static_from_table
+
+    data = tomllib.loads(ISSUE_EXAMPLE)
+    g = ground_from_world(data["world"])
+    assert g == GroundPlane(5.0)
+    statics = [static_from_table(t, f"static[{j}].") for j, t in enumerate(data["static"])]
+    assert statics == [Cylinder((15.0, 1.0, 5.0), 0.3, 12.0),
+                       Box((25.0, -6.0, 0.0), (4.0, 0.5, 10.0), 30.0)]
+    # The pole stands on the ground, the box's bottom face is the ground.
+    assert statics[0].z_range == (-7.0, 5.0) and statics[1].z_range == (-5.0, 5.0)
+    assert ground_from_world({}) is None
+    assert ground_from_world({"ground_z_m": 3.0, "ground_slope_deg": 2.0,
+                              "ground_slope_azimuth_deg": 90.0}) == GroundPlane(3.0, 2.0, 90.0)
+    for table, msg in (
+        ({"type": "cylinder", "base": [1, 2, 3], "radius": -1.0, "height": 2.0},
+         r"static\[4\]\.radius: must be > 0"),
+        ({"type": "cone"}, r"static\[4\]\.type: must be one of"),
+        ({"type": "box", "center": [0, 0, 0]}, r"static\[4\]\.size: missing"),
+        ({"type": "box", "center": [0, 0, 0], "size": [1, 1, 1], "radius": 2.0},
+         r"static\[4\]\.radius: unknown key"),
+        ({"type": "box", "center": [0, 0], "size": [1, 1, 1]}, r"static\[4\]\.center: must be"),
+    ):
+        with pytest.raises(ValueError, match=msg):
+            static_from_table(table, "static[4].")
+    with pytest.raises(ValueError, match=r"world\.ground_slope_deg: must be in \[0, 30\]"):
+        ground_from_world({"ground_z_m": 5.0, "ground_slope_deg": 50.0})
+    with pytest.raises(ValueError, match=r"world\.ground_slope_deg: needs world\.ground_z_m"):
+        ground_from_world({"ground_slope_deg": 2.0})

@@ -32,8 +32,9 @@ static ``statics[j]`` (:func:`static_hit_code`, :func:`static_index`).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -44,7 +45,9 @@ __all__ = [
     "Cylinder",
     "GroundPlane",
     "StaticPrimitive",
+    "ground_from_world",
     "static_distances",
+    "static_from_table",
     "static_hit_code",
     "static_index",
     "static_separation",
@@ -530,3 +533,87 @@ def static_separation(position: np.ndarray, statics: Sequence[StaticPrimitive]) 
     """
     x, y, z = (float(v) for v in np.asarray(position, dtype=float).reshape(3))
     return min((s._distance_scalar(x, y, z) for s in statics), default=math.inf)
+
+
+# Scenario tables (issue 17 key names): ``[world]`` ground keys and the keys
+# of each ``[[static]]`` table by type.
+GROUND_KEYS = ("ground_z_m", "ground_slope_deg", "ground_slope_azimuth_deg")
+STATIC_KEYS = {
+    "cylinder": ("base", "radius", "height"),
+    "box": ("center", "size", "yaw_deg"),
+}
+_STATIC_REQUIRED = {"cylinder": ("base", "radius", "height"), "box": ("center", "size")}
+_STATIC_CLASS = {"cylinder": Cylinder, "box": Box}
+
+
+def _field_message(err: ValueError, cls: str, prefix: str) -> str:
+    """"Cylinder.radius must be > 0, ..." -> "static[0].radius: must be > 0, ..."."""
+    msg = str(err)
+    if msg.startswith(cls + "."):
+        name, _, rest = msg[len(cls) + 1 :].partition(" ")
+        return f"{prefix}{name}: {rest}"
+    return f"{prefix.rstrip('.')}: {msg}"
+
+
+def ground_from_world(world: Mapping[str, Any], prefix: str = "world.") -> GroundPlane | None:
+    """The ground of a scenario's ``[world]`` table, or None without ``ground_z_m``.
+
+    Reads only ``ground_z_m`` (NED z of the ground below x = y = 0, m),
+    ``ground_slope_deg`` and ``ground_slope_azimuth_deg`` (direction in which
+    the ground rises, degrees from north); other keys are the caller's.
+
+    Raises
+    ------
+    ValueError
+        Naming the key (``world.ground_slope_deg: must be in [0, 30] ...``);
+        also when a slope key is given without ``ground_z_m``.
+    """
+    if "ground_z_m" not in world:
+        extra = [k for k in GROUND_KEYS[1:] if k in world]
+        if extra:
+            raise ValueError(f"{prefix}{extra[0]}: needs {prefix}ground_z_m")
+        return None
+    names = {"ground_z_m": "ground_z_m", "ground_slope_deg": "slope_deg",
+             "ground_slope_azimuth_deg": "slope_azimuth_deg"}
+    kwargs = {names[k]: world[k] for k in GROUND_KEYS if k in world}
+    try:
+        return GroundPlane(**kwargs)
+    except ValueError as err:
+        msg = _field_message(err, "GroundPlane", prefix)
+        for k, v in names.items():
+            msg = msg.replace(f"{prefix}{v}:", f"{prefix}{k}:")
+        raise ValueError(msg) from None
+
+
+def static_from_table(table: Mapping[str, Any], prefix: str = "static[0].") -> Cylinder | Box:
+    """A static primitive from one ``[[static]]`` table of a scenario.
+
+    ``type = "cylinder"`` with ``base`` (NED, m), ``radius`` and ``height``
+    (m); ``type = "box"`` with ``center`` (NED, m), ``size`` (m, along x, y, z
+    before yaw) and optional ``yaw_deg``. Unknown or missing keys are errors.
+
+    Raises
+    ------
+    ValueError
+        Naming the key, e.g. ``static[2].radius: must be > 0, got -1.0``.
+    """
+    if not isinstance(table, Mapping):
+        raise ValueError(f"{prefix.rstrip('.')}: must be a table")
+    kind = table.get("type")
+    if kind not in STATIC_KEYS:
+        raise ValueError(
+            f"{prefix}type: must be one of {', '.join(repr(k) for k in STATIC_KEYS)}, got {kind!r}"
+        )
+    allowed = ("type", *STATIC_KEYS[kind])
+    for key in table:
+        if key not in allowed:
+            raise ValueError(f"{prefix}{key}: unknown key for a {kind} (allowed: "
+                             f"{', '.join(allowed)})")
+    for key in _STATIC_REQUIRED[kind]:
+        if key not in table:
+            raise ValueError(f"{prefix}{key}: missing (required for a {kind})")
+    cls = _STATIC_CLASS[kind]
+    try:
+        return cls(**{k: table[k] for k in STATIC_KEYS[kind] if k in table})
+    except ValueError as err:
+        raise ValueError(_field_message(err, cls.__name__, prefix)) from None
