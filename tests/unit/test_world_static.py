@@ -503,6 +503,8 @@ def test_sensor_below_ground_or_inside_static_ignores_it():
     s = lidar_scan(origin, [[10.0, 0.0, 0.0]], [1.0], P, statics=[box, GroundPlane(-1.0)])
     ref = lidar_scan(origin, [[10.0, 0.0, 0.0]], [1.0], P)
     np.testing.assert_array_equal(s.points, ref.points)
+    with pytest.raises(ValueError, match="statics must be"):
+        lidar_scan(origin, NONE3, NONE, P, statics=[{"type": "box"}])
 
 
 # ---------------------------------------------------------------- scenario tables

@@ -559,9 +559,13 @@ def lidar_scan(
     active = np.flatnonzero((c2 > 0.0) & (dist - rad < range_m))
     rel_a, c2_a, rad_a = rel[active], c2[active], rad[active]
 
+    statics = [] if statics is None else list(statics)
+    for s in statics:
+        if not isinstance(s, GroundPlane | Cylinder | Box):
+            raise ValueError(f"statics must be GroundPlane, Cylinder or Box, got {s!r}")
     if statics:
         t, m, d = _cast_with_statics(
-            o, rel, dist, rad, c2, active, list(statics), grid, range_m, cos_inc, windowed,
+            o, rel, dist, rad, c2, active, statics, grid, range_m, cos_inc, windowed,
             float(params.azimuth_resolution_deg), float(params.elevation_resolution_deg),
         )
         return _finish(o, t, m, d, sigma, p_drop, range_m, rng, time_s)
