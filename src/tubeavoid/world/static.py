@@ -27,6 +27,14 @@ LiDAR hit codes
 :data:`CLUTTER_HIT` = -1 for clutter added by the loop, :data:`GROUND_HIT` = -2
 for any :class:`GroundPlane` in ``statics``, and ``-(3 + j)`` for the other
 static ``statics[j]`` (:func:`static_hit_code`, :func:`static_index`).
+
+Ground truth: :func:`static_separation` (vehicle centre to the nearest static
+surface, m; collision below the body radius, as for spheres) and
+:func:`static_distances` (every point to every static). Scenario tables:
+:func:`ground_from_world` (``[world] ground_z_m``, ``ground_slope_deg``,
+``ground_slope_azimuth_deg``) and :func:`static_from_table` (``[[static]]``
+with ``type = "cylinder"``: ``base``, ``radius``, ``height``; ``type =
+"box"``: ``center``, ``size``, ``yaw_deg``).
 """
 
 from __future__ import annotations
@@ -41,6 +49,8 @@ import numpy as np
 __all__ = [
     "CLUTTER_HIT",
     "GROUND_HIT",
+    "GROUND_KEYS",
+    "STATIC_KEYS",
     "Box",
     "Cylinder",
     "GroundPlane",
