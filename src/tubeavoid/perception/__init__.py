@@ -13,10 +13,13 @@ from tubeavoid.perception.bounding import (
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
+from tubeavoid.perception.ground import GroundSegmentation, segment_ground
 from tubeavoid.perception.pipeline import PerceptionOutput, bound_point_sets, perceive
+from tubeavoid.perception.split import split_cluster
 
 __all__ = [
     "BoundingSphere",
+    "GroundSegmentation",
     "PerceptionOutput",
     "bound_point_sets",
     "SphereFit",
@@ -26,5 +29,7 @@ __all__ = [
     "fit_sphere",
     "group_by_label",
     "perceive",
+    "segment_ground",
+    "split_cluster",
     "surface_fragment_groups",
 ]
