@@ -17,9 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from tubeavoid.campaign.config import CampaignConfig
 from tubeavoid.campaign.generator import generate_encounters
 from tubeavoid.campaign.report import finalize
-from tubeavoid.campaign.runner import CampaignConfig, run_campaign
+from tubeavoid.campaign.runner import run_campaign
 
 
 def main() -> None:

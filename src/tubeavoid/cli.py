@@ -1,7 +1,8 @@
 """Command-line interface: parse, call the library, print, map errors to exit codes.
 
 Exit codes: 0 success, 1 an unexpected internal error, 2 a user error (bad
-scenario, bad option, unwritable output). Errors are one line on stderr,
+scenario, bad option, unwritable output), 3 a campaign or sweep that finished
+with failed runs (the ``error`` column of its ``results.csv``). Errors are one line on stderr,
 without a traceback (set ``TUBEAVOID_DEBUG=1`` to see one).
 """
 
@@ -10,23 +11,12 @@ from __future__ import annotations
 import json
 import os
 import sys
-from pathlib import Path
 from typing import Any
 
 import click
 from click.utils import PacifyFlushWrapper
 
-ALGORITHM_CHOICE = click.Choice(["tube", "cone", "none"])
-
-
-class UserError(click.ClickException):
-    """A mistake of the user's: printed as one line, exit code 2."""
-
-    exit_code = 2
-
-    def show(self, file: Any = None) -> None:
-        """Print the one-line message on stderr."""
-        click.echo(f"tubeavoid: error: {self.format_message()}", err=True)
+from tubeavoid.cli_common import AlgorithmChoice, Progress, UserError, check_out, make_out_dir
 
 
 def _load(scenario: str):
@@ -38,33 +28,17 @@ def _load(scenario: str):
         raise UserError(str(exc)) from None
 
 
-def _out_dir(out: str | None) -> Path | None:
-    if out is None:
-        return None
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create output folder {out!r}: {exc.strerror}") from None
-    return path
+def _sim_seconds(_task: str) -> str:
+    return "sim s"
 
 
-def _progress_bar(total_s: float, label: str, enabled: bool = True):
-    from tqdm import tqdm
+def _reproduction_unit(task: str) -> str:
+    return "fig" if task == "figures" else "sim s"
 
-    bar = tqdm(
-        total=round(total_s),
-        desc=label,
-        unit="sim s",
-        file=sys.stderr,
-        disable=None if enabled else True,
-        leave=False,
-    )
 
-    def tick(_t: float) -> None:
-        bar.update(1)
-
-    return bar, tick
+QUIET = click.option("--quiet", "-q", is_flag=True,
+                     help="No progress on stderr (bars on a terminal, else a line every few "
+                     "seconds).")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -80,27 +54,42 @@ def cli() -> None:
 
 @cli.command()
 @click.argument("scenario")
-@click.option("--algorithm", "-a", type=ALGORITHM_CHOICE, default="tube", show_default=True,
+@click.option("--algorithm", "-a", type=AlgorithmChoice(), default="tube", show_default=True,
               help="Guidance algorithm.")
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Seed of the run's random generator (sensor noise, dropout, clutter).")
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Folder for the run's result (.npz) and summary (.json).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
-def run(scenario: str, algorithm: str, seed: int | None, out: str | None, as_json: bool) -> None:
+@QUIET
+def run(scenario: str, algorithm: str, seed: int | None, out: str | None, as_json: bool,
+        quiet: bool) -> None:
     """Fly SCENARIO (a packaged name such as sim1, or a TOML file) once."""
     from tubeavoid.sim import simulate
 
+    if out is not None:
+        check_out(out)
     scen = _load(scenario)
-    out_dir = _out_dir(out)
-    bar, tick = _progress_bar(scen.duration_s, f"{scen.name}/{algorithm}")
-    try:
+    out_dir = None if out is None else make_out_dir(out)
+    stem = f"{scen.name}-{algorithm}"
+    if out_dir is not None:
+        for name in (f"{stem}.npz", f"{stem}.json"):
+            if (out_dir / name).is_dir():
+                raise UserError(f"--out {out!r}: cannot write {name}: it is a folder")
+    task = f"{scen.name}/{algorithm}"
+    total = round(scen.duration_s)
+    done = 0
+    with Progress(_sim_seconds, quiet=quiet) as progress:
+        progress(task, 0, total)
+
+        def tick(_t: float) -> None:
+            nonlocal done
+            done += 1
+            progress(task, done, total)
+
         result = simulate(scen, algorithm=algorithm, seed=seed, progress=tick)
-    finally:
-        bar.close()
     summary = result.summary()
     if out_dir is not None:
-        stem = f"{scen.name}-{algorithm}"
         result.save(out_dir / f"{stem}.npz")
         (out_dir / f"{stem}.json").write_text(json.dumps(summary, indent=2) + "\n")
     if as_json:
@@ -136,12 +125,18 @@ def scenarios() -> None:
         click.echo(f"{name}\t{load_scenario(name).description}")
 
 
-def _reproduce(out: str, duration: float | None) -> None:
-    from tubeavoid.reproduce import run_reproduction
+def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
+    from tubeavoid.reproduce import run_reproduction, validate_duration
 
-    out_dir = _out_dir(out)
-    assert out_dir is not None
-    report = run_reproduction(out_dir, duration_s=duration, log=click.echo, progress=True)
+    if duration is not None:
+        try:
+            validate_duration(duration)
+        except ValueError as exc:
+            raise UserError(f"--duration: {exc}") from None
+    out_dir = make_out_dir(out)
+    with Progress(_reproduction_unit, quiet=quiet) as progress:
+        report = run_reproduction(out_dir, duration_s=duration, log=click.echo,
+                                  progress=progress)
     click.echo(
         f"wrote {len(report.figures)} figures and {report.table_path} to {out_dir}/"
     )
@@ -150,24 +145,27 @@ def _reproduce(out: str, duration: float | None) -> None:
 @cli.command()
 @click.option("--out", type=click.Path(file_okay=False), default="tubeavoid-out",
               show_default=True, help="Output folder.")
-@click.option("--duration", type=click.FloatRange(min=0.5), default=None,
-              help="Override the scenarios' duration, s (for a quick look).")
-def reproduce(out: str, duration: float | None) -> None:
+@click.option("--duration", type=float, default=None,
+              help="Shorten the scenarios' simulated duration, s (for a quick look; from "
+              "0.5 s up to the scenarios' own 20 s).")
+@QUIET
+def reproduce(out: str, duration: float | None, quiet: bool) -> None:
     """Reproduce the paper's Simulations I and II: runs, figures, REPRODUCTION.md."""
-    _reproduce(out, duration)
+    _reproduce(out, duration, quiet)
 
 
 @cli.command()
 @click.option("--out", type=click.Path(file_okay=False), default="tubeavoid-out",
               show_default=True, help="Output folder.")
-def demo(out: str) -> None:
+@QUIET
+def demo(out: str, quiet: bool) -> None:
     """The main job: `tubeavoid reproduce` into ./tubeavoid-out/."""
-    _reproduce(out, None)
+    _reproduce(out, None, quiet)
 
 
 def _register_campaign_commands() -> None:
-    # commands.py imports only click, so `tubeavoid --help` stays fast
-    from tubeavoid.campaign.commands import campaign, sweep
+    # cli_campaign imports only click, so `tubeavoid --help` stays fast
+    from tubeavoid.cli_campaign import campaign, sweep
 
     cli.add_command(campaign)
     cli.add_command(sweep)

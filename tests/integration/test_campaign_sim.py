@@ -9,9 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tubeavoid.campaign.generator import CLASSES, GeneratorConfig, generate_encounter
+from tubeavoid.campaign.config import CLASSES, CampaignConfig, GeneratorConfig
+from tubeavoid.campaign.generator import generate_encounter
 from tubeavoid.campaign.report import finalize
-from tubeavoid.campaign.runner import CampaignConfig, comparable, run_campaign
+from tubeavoid.campaign.results import comparable
+from tubeavoid.campaign.runner import run_campaign
 from tubeavoid.scenario import load_scenario
 from tubeavoid.sim import simulate
 

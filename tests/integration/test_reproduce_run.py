@@ -25,8 +25,28 @@ EXPECTED_FIGURES = {
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
     lines: list[str] = []
-    rep = run_reproduction(out, duration_s=6.0, log=lines.append, progress=False)
+    PROGRESS.clear()
+    rep = run_reproduction(out, duration_s=6.0, log=lines.append,
+                           progress=lambda *a: PROGRESS.append(a))
     return rep, out, lines
+
+
+PROGRESS: list[tuple[str, int, int]] = []
+"""The ``progress(task, done, total)`` calls of the fixture's reproduction."""
+
+
+def test_progress_callback(report):
+    calls = PROGRESS
+    assert calls
+    tasks = list(dict.fromkeys(task for task, _, _ in calls))
+    assert tasks == ["[1/3] sim1 tube", "[2/3] sim1 cone", "[3/3] sim2 tube", "figures"]
+    for task in tasks:
+        done = [d for t, d, _ in calls if t == task]
+        totals = {n for t, _, n in calls if t == task}
+        assert done[0] == 0 and done == sorted(done)
+        # 6 simulated seconds per run; one call per figure
+        assert totals == ({21} if task == "figures" else {6})
+        assert done[-1] == (21 if task == "figures" else 6)
 
 
 def test_runs_saved_and_shortened(report):

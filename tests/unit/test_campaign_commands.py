@@ -19,16 +19,13 @@ import pytest
 from click.testing import CliRunner
 
 from tubeavoid.campaign import generator
-from tubeavoid.campaign.commands import campaign, sweep
-from tubeavoid.campaign.runner import (
-    CampaignConfig,
-    comparable,
-    kinematic_trial,
-    read_results,
-    run_campaign,
-)
+from tubeavoid.campaign.config import CampaignConfig
+from tubeavoid.campaign.results import comparable, read_results
+from tubeavoid.campaign.runner import run_campaign
+from tubeavoid.campaign.trial import kinematic_trial
+from tubeavoid.cli_campaign import campaign, sweep
 
-KINEMATIC = "tubeavoid.campaign.runner:kinematic_trial"
+KINEMATIC = "tubeavoid.campaign.trial:kinematic_trial"
 HERE = Path(__file__).resolve().parent
 
 
@@ -161,7 +158,7 @@ def test_killed_campaign_resumes_to_the_uninterrupted_rows(tmp_path):
     reference = run_campaign(config, tmp_path / "ref", workers=1, trial=kinematic_trial)
 
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "tubeavoid.campaign", "campaign", "--n", "16", "--seed", "21",
+    cmd = [sys.executable, "-m", "tubeavoid", "campaign", "--n", "16", "--seed", "21",
            "--algorithms", "tube,none", "--out", str(out), "--workers", "2",
            "--trial", "test_campaign_commands:slow_trial"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
@@ -192,3 +189,10 @@ def test_killed_campaign_resumes_to_the_uninterrupted_rows(tmp_path):
     assert len(keys) == len(set(keys)) == 48
     assert comparable(rows) == comparable(reference.rows)
     assert "resumed" in res.stderr
+
+
+def test_cli_class_names_are_the_generators():
+    from tubeavoid.campaign.config import CLASSES
+    from tubeavoid.cli_campaign import CLASS_NAMES
+
+    assert CLASS_NAMES == CLASSES

@@ -12,15 +12,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from tubeavoid.campaign.generator import (
-    CLASSES,
-    FaultConfig,
-    GeneratorConfig,
-    generate_encounter,
-    generate_encounters,
-    straight_arrival_time,
-    straight_flight,
-)
+from tubeavoid.campaign.config import CLASSES, FaultConfig, GeneratorConfig
+from tubeavoid.campaign.generator import generate_encounter, generate_encounters
+from tubeavoid.campaign.kinematics import straight_arrival_time, straight_flight
 from tubeavoid.scenario import load_scenario, scenario_from_dict
 
 RANGE_M = 20.0

@@ -11,18 +11,10 @@ import os
 
 import pytest
 
-from tubeavoid.campaign.generator import GeneratorConfig
-from tubeavoid.campaign.runner import (
-    REFERENCE,
-    ROW_FIELDS,
-    CampaignConfig,
-    CampaignError,
-    comparable,
-    format_row,
-    kinematic_trial,
-    read_results,
-    run_campaign,
-)
+from tubeavoid.campaign.config import REFERENCE, CampaignConfig, CampaignError, GeneratorConfig
+from tubeavoid.campaign.results import ROW_FIELDS, comparable, format_row, read_results
+from tubeavoid.campaign.runner import run_campaign
+from tubeavoid.campaign.trial import kinematic_trial
 
 CONFIG = CampaignConfig(n=6, seed=5, algorithms=("tube", "none"))
 

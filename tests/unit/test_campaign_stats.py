@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tubeavoid.campaign.runner import ROW_FIELDS
+from tubeavoid.campaign.results import ROW_FIELDS
 from tubeavoid.campaign.stats import clear_encounters, distribution, summarize, wilson_interval
 
 Z95 = 1.959963984540054  # standard normal 97.5 % quantile

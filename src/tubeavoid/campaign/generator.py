@@ -79,25 +79,25 @@ from ``SeedSequence([s, i, 1])``.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import tomllib
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from tubeavoid.params import AllParams, ControllerParams, LidarParams, TrackingParams
-from tubeavoid.scenario import Scenario, scenario_from_dict, scenario_to_toml
+from tubeavoid.campaign.config import CLASSES, FaultConfig, GeneratorConfig
+from tubeavoid.campaign.encounter import Encounter, ObstacleDesign
+from tubeavoid.campaign.kinematics import (
+    evaluate,
+    segments,
+    straight_arrival_time,
+    straight_flight,
+)
+from tubeavoid.scenario import Scenario, scenario_to_toml
 from tubeavoid.world.obstacles import ObstacleMotion
 
-SINGLE_CLASSES = ("head_on", "crossing", "overtaking", "vertical")
+SINGLE_CLASSES = CLASSES[:4]
 """Classes with one obstacle whose motion is set by its direction alone."""
-CLASSES = (*SINGLE_CLASSES, "multi_threat", "maneuvering")
-"""All encounter classes, in report order."""
 
-BODY_RADIUS_M = 0.40
-"""Collision threshold of the straight-path check, m (VehicleParams.body_radius_m)."""
 _GRID_DT_S = 0.05
 _START_CLEARANCE_M = 0.5
 _CLEAR_MIN_EXTRA_M = 0.25
@@ -113,338 +113,6 @@ _GAP_WINDOW_S = 1.0
 class GenerationError(RuntimeError):
     """No encounter satisfying the rules was found within the attempt budget."""
 
-
-def _range(value: Any, name: str, low: float = 0.0, integer: bool = False) -> tuple:
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a pair (low, high)") from None
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo < low or hi < lo:
-        raise ValueError(f"{name}: need {low} <= low <= high, got ({lo}, {hi})")
-    if integer:
-        if lo != int(lo) or hi != int(hi):
-            raise ValueError(f"{name}: must be integers, got ({lo}, {hi})")
-        return (int(lo), int(hi))
-    return (lo, hi)
-
-
-def _fraction(value: float, name: str) -> float:
-    value = float(value)
-    if not 0.0 <= value <= 1.0:
-        raise ValueError(f"{name}: must be in [0, 1], got {value}")
-    return value
-
-
-@dataclass(frozen=True)
-class GeneratorConfig:
-    """Parameters of the encounter generator (SI units; ranges are (low, high)).
-
-    Attributes
-    ----------
-    classes : tuple of str
-        Classes drawn from, with equal probability (subset of :data:`CLASSES`).
-    goal_distance_m : (float, float)
-        Distance from the start (origin) to the goal along +x (north), m.
-    duration_s : float
-        Simulated time limit of each encounter, s: enough to reach the goal
-        with a detour.
-    speed_mps : (float, float)
-        Obstacle speed at the planned crossing, m/s.
-    radius_m : (float, float)
-        Obstacle radius, m.
-    crossing_time_s : (float, float)
-        Time of the planned crossing of the straight path, s.
-    n_obstacles : (int, int)
-        Number of obstacles of a ``multi_threat`` encounter.
-    accel_max_mps2 : float
-        Largest constant obstacle acceleration, m/s^2 (uniform magnitude,
-        uniform direction).
-    n_maneuvers : (int, int)
-        Number of acceleration changes of a maneuvering obstacle.
-    maneuver_accel_max_mps2 : float
-        Largest acceleration after a change, m/s^2.
-    maneuvering_fraction : float
-        Probability that an obstacle of a class other than ``maneuvering``
-        maneuvers too (a fault/robustness option).
-    clear_fraction : float
-        Fraction of deliberately clear near-miss encounters.
-    clear_separation_m : (float, float)
-        Surface distance from the straight path of the obstacles of a clear
-        encounter, m.
-    hit_offset_fraction : float
-        Largest centre offset from the straight-flight position at the
-        crossing, as a fraction of the radius, for collision courses.
-    min_warning_s : float
-        Least time between entering the sensor range and the crossing, s.
-    min_obstacle_gap_m : float
-        Least surface-to-surface distance between two obstacles, m.
-    straight_accel_mps2 : float
-        Acceleration of the kinematic straight-flight model, m/s^2 (the
-        20-degree tilt limit gives at most g tan 20 = 3.57 m/s^2).
-    straight_lag_s : float
-        Start delay of the kinematic model, s. With 3.4 m/s^2 and 0.2 s it
-        follows the simulated obstacle-free flight within 0.05 m at cruise
-        (0.35 m at worst, while accelerating).
-    """
-
-    classes: tuple[str, ...] = CLASSES
-    goal_distance_m: tuple[float, float] = (30.0, 40.0)
-    duration_s: float = 25.0
-    speed_mps: tuple[float, float] = (1.0, 6.0)
-    radius_m: tuple[float, float] = (1.0, 3.0)
-    crossing_time_s: tuple[float, float] = (3.0, 11.0)
-    n_obstacles: tuple[int, int] = (2, 8)
-    accel_max_mps2: float = 1.0
-    n_maneuvers: tuple[int, int] = (1, 3)
-    maneuver_accel_max_mps2: float = 2.0
-    maneuvering_fraction: float = 0.0
-    clear_fraction: float = 0.1
-    clear_separation_m: tuple[float, float] = (2.5, 5.0)
-    hit_offset_fraction: float = 0.5
-    min_warning_s: float = 2.5
-    min_obstacle_gap_m: float = 0.5
-    straight_accel_mps2: float = 3.4
-    straight_lag_s: float = 0.2
-
-    def __post_init__(self) -> None:
-        classes = tuple(self.classes)
-        if not classes or any(c not in CLASSES for c in classes) or len(set(classes)) != len(
-            classes
-        ):
-            raise ValueError(f"classes: must be distinct names among {', '.join(CLASSES)}")
-        object.__setattr__(self, "classes", classes)
-        for name, low in (
-            ("goal_distance_m", 5.0),
-            ("speed_mps", 0.0),
-            ("radius_m", 0.05),
-            ("crossing_time_s", 0.0),
-            ("clear_separation_m", 0.0),
-        ):
-            object.__setattr__(self, name, _range(getattr(self, name), name, low))
-        for name in ("n_obstacles", "n_maneuvers"):
-            object.__setattr__(self, name, _range(getattr(self, name), name, 1, integer=True))
-        for name in ("maneuvering_fraction", "clear_fraction", "hit_offset_fraction"):
-            object.__setattr__(self, name, _fraction(getattr(self, name), name))
-        for name in (
-            "duration_s",
-            "accel_max_mps2",
-            "maneuver_accel_max_mps2",
-            "min_warning_s",
-            "min_obstacle_gap_m",
-            "straight_accel_mps2",
-            "straight_lag_s",
-        ):
-            value = float(getattr(self, name))
-            if not math.isfinite(value) or value < 0.0:
-                raise ValueError(f"{name}: must be a finite number >= 0, got {value}")
-            object.__setattr__(self, name, value)
-        if self.duration_s <= 0.0 or self.straight_accel_mps2 <= 0.0:
-            raise ValueError("duration_s and straight_accel_mps2 must be positive")
-        if self.speed_mps[1] <= 0.0:
-            raise ValueError("speed_mps: the high end must be positive")
-        # an obstacle outside the range at t = 0 cannot give more warning than t_c
-        if self.crossing_time_s[1] <= self.min_warning_s:
-            raise ValueError(
-                f"crossing_time_s: the high end ({self.crossing_time_s[1]} s) must exceed "
-                f"min_warning_s ({self.min_warning_s} s)"
-            )
-        latest = straight_arrival_time(
-            self.goal_distance_m[1], ControllerParams().cruise_speed_mps,
-            self.straight_accel_mps2, self.straight_lag_s,
-        ) - 1.0
-        if self.crossing_time_s[0] >= latest:
-            raise ValueError(
-                f"crossing_time_s: the low end ({self.crossing_time_s[0]} s) must come before "
-                f"{latest:.1f} s, 1 s before the straight flight reaches the farthest goal"
-            )
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (tuples as lists)."""
-        items = dataclasses.asdict(self).items()
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in items}
-
-
-@dataclass(frozen=True)
-class FaultConfig:
-    """Sensor faults written into every encounter's scenario file.
-
-    Attributes
-    ----------
-    range_noise_std_m : float
-        ``[sensor] range_noise_std_m``: Gaussian range noise, m.
-    point_dropout_prob : float
-        ``[sensor] dropout_prob``: probability a returned point is lost.
-    scan_dropout_prob : float
-        ``[faults] scan_dropout_prob``: probability a whole scan is lost.
-    latency_s : float
-        ``[faults] latency_s``: scan age on delivery to tracking, s.
-    clutter_points : int
-        ``[faults] clutter_points``: spurious points per scan.
-    """
-
-    range_noise_std_m: float = 0.0
-    point_dropout_prob: float = 0.0
-    scan_dropout_prob: float = 0.0
-    latency_s: float = 0.0
-    clutter_points: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("range_noise_std_m", "latency_s"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value) or value < 0.0:
-                raise ValueError(f"{name}: must be a finite number >= 0, got {value}")
-            object.__setattr__(self, name, value)
-        for name in ("point_dropout_prob", "scan_dropout_prob"):
-            value = float(getattr(self, name))
-            if not 0.0 <= value < 1.0:
-                raise ValueError(f"{name}: must be in [0, 1), got {value}")
-            object.__setattr__(self, name, value)
-        clutter = self.clutter_points
-        if isinstance(clutter, float) and clutter.is_integer():
-            clutter = int(clutter)
-        if isinstance(clutter, bool) or not isinstance(clutter, int) or clutter < 0:
-            raise ValueError(f"clutter_points: must be an integer >= 0, got {clutter!r}")
-        object.__setattr__(self, "clutter_points", clutter)
-
-    def apply(self, params: AllParams) -> AllParams:
-        """Return ``params`` with these faults set."""
-        sensor = dataclasses.replace(
-            params.sensor,
-            range_noise_std_m=self.range_noise_std_m,
-            dropout_prob=self.point_dropout_prob,
-        )
-        faults = dataclasses.replace(
-            params.faults,
-            scan_dropout_prob=self.scan_dropout_prob,
-            latency_s=self.latency_s,
-            clutter_points=self.clutter_points,
-        )
-        return dataclasses.replace(params, sensor=sensor, faults=faults)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict."""
-        return dataclasses.asdict(self)
-
-
-@dataclass(frozen=True)
-class ObstacleDesign:
-    """What the generator intended for one obstacle, from the kinematic check.
-
-    Times in s from the start, distances in m (surface to vehicle centre).
-    """
-
-    kind: str
-    crossing_time_s: float
-    speed_mps: float
-    min_separation_m: float
-    min_separation_time_s: float
-    enters_range_s: float
-    warning_s: float
-    maneuvering: bool
-
-
-@dataclass(frozen=True)
-class Encounter:
-    """One generated encounter: its scenario file text and what it was designed as.
-
-    Attributes
-    ----------
-    index : int
-        Position in the campaign (0-based).
-    id : str
-        ``enc-00017``: the scenario name and the file stem.
-    encounter_class : str
-        One of :data:`CLASSES`.
-    clear : bool
-        Designed to pass clear (near miss) rather than on a collision course.
-    sim_seed : int
-        Seed of the simulation's generator for every algorithm (common random
-        numbers across algorithms).
-    toml : str
-        The scenario file.
-    goal_distance_m : float
-        Start-to-goal distance, m.
-    obstacles : tuple of ObstacleDesign
-        Per obstacle, the design figures.
-    """
-
-    index: int
-    id: str
-    encounter_class: str
-    clear: bool
-    sim_seed: int
-    toml: str
-    goal_distance_m: float
-    obstacles: tuple[ObstacleDesign, ...] = field(default=())
-
-    def scenario(self) -> Scenario:
-        """The scenario, parsed from :attr:`toml` (exactly what ``tubeavoid run`` flies)."""
-        return scenario_from_dict(tomllib.loads(self.toml), source=f"{self.id}.toml")
-
-    def reference(self) -> Encounter:
-        """The same encounter with its obstacles removed (the straight-flight reference)."""
-        scen = dataclasses.replace(self.scenario(), obstacles=())
-        return dataclasses.replace(self, toml=scenario_to_toml(scen), obstacles=())
-
-    @property
-    def designed_min_separation_m(self) -> float:
-        """Least kinematic straight-flight separation over the obstacles, m."""
-        return min((o.min_separation_m for o in self.obstacles), default=math.inf)
-
-
-# ---------------------------------------------------------------- kinematics
-def straight_flight(
-    times: np.ndarray,
-    goal_distance_m: float,
-    cruise_mps: float,
-    accel_mps2: float,
-    lag_s: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Kinematic straight flight from rest at the origin towards +x (NED).
-
-    Waits ``lag_s``, accelerates at ``accel_mps2`` to ``cruise_mps``, cruises,
-    and stops at the goal (no braking phase: the goal-tolerance sphere ends
-    the real run).
-
-    Parameters
-    ----------
-    times : array_like, shape (T,)
-        Times from the start, s.
-    goal_distance_m : float
-        Distance to the goal along +x, m.
-    cruise_mps, accel_mps2 : float
-        Cruise speed (m/s) and acceleration (m/s^2).
-    lag_s : float
-        Start delay, s: the tilt and motor response of the real vehicle.
-
-    Returns
-    -------
-    position : ndarray, shape (T, 3)
-        NED, m.
-    speed : ndarray, shape (T,)
-        Along +x, m/s.
-    """
-    t = np.maximum(np.asarray(times, dtype=float) - lag_s, 0.0)
-    t_acc = cruise_mps / accel_mps2
-    s = np.where(t < t_acc, 0.5 * accel_mps2 * t * t, cruise_mps * (t - 0.5 * t_acc))
-    speed = np.where(t < t_acc, accel_mps2 * t, cruise_mps)
-    at_goal = s >= goal_distance_m
-    s = np.where(at_goal, goal_distance_m, s)
-    speed = np.where(at_goal, 0.0, speed)
-    pos = np.zeros((t.size, 3))
-    pos[:, 0] = s
-    return pos, speed
-
-
-def straight_arrival_time(
-    goal_distance_m: float, cruise_mps: float, accel_mps2: float, lag_s: float = 0.0
-) -> float:
-    """Time at which :func:`straight_flight` reaches the goal, s."""
-    t_acc = cruise_mps / accel_mps2
-    s_acc = 0.5 * cruise_mps * t_acc
-    if goal_distance_m <= s_acc:
-        return lag_s + math.sqrt(2.0 * goal_distance_m / accel_mps2)
-    return lag_s + t_acc + (goal_distance_m - s_acc) / cruise_mps
 
 
 # ------------------------------------------------------------------ sampling
@@ -484,6 +152,7 @@ class _Context:
     cruise_mps: float
     range_m: float
     margin_m: float
+    body_radius_m: float
     times: np.ndarray
     path: np.ndarray
     t_arrival: float
@@ -530,15 +199,15 @@ def _sample_obstacle(
 
     # Motion is affine in the initial state: fly the accelerations from rest
     # at the origin, then shift so that the centre is at c_c with v_c at t_c.
-    free = _segments(np.zeros(3), np.zeros(3), a0, maneuvers)
-    dp, dv = _evaluate(free, np.array([t_c]))
+    free = segments(np.zeros(3), np.zeros(3), a0, maneuvers)
+    dp, dv = evaluate(free, np.array([t_c]))
     v0 = v_c - dv[0]
     p0 = c_c - v0 * t_c - dp[0]
     # the vehicle is at the origin at t = 0
     if np.linalg.norm(p0) - radius <= ctx.range_m + _START_CLEARANCE_M:
         return None
-    segs = _segments(p0, v0, a0, maneuvers)
-    centres, vels = _evaluate(segs, ctx.times)
+    segs = segments(p0, v0, a0, maneuvers)
+    centres, vels = evaluate(segs, ctx.times)
     speeds = np.linalg.norm(vels, axis=1)
     lo, hi = cfg.speed_mps
     if speeds.max() > _SPEED_BAND[1] * hi or speeds.min() < _SPEED_BAND[0] * lo:
@@ -561,7 +230,7 @@ def _sample_obstacle(
     elif mode == "threat":
         if min_sep >= ctx.margin_m:
             return None
-    elif min_sep >= BODY_RADIUS_M:
+    elif min_sep >= ctx.body_radius_m:
         return None
     design = ObstacleDesign(
         kind=kind,
@@ -576,37 +245,6 @@ def _sample_obstacle(
     motion = ObstacleMotion(radius, p0, v0, a0, maneuvers)
     return motion, design
 
-
-def _segments(
-    p0: np.ndarray,
-    v0: np.ndarray,
-    a0: np.ndarray,
-    maneuvers: tuple[tuple[float, np.ndarray], ...],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Segment start times (s), positions (m), velocities (m/s), accelerations (m/s^2).
-
-    The same piecewise eq. (2) as :class:`ObstacleMotion`, without its
-    validation, for the generator's many rejected draws.
-    """
-    seg_t, seg_p, seg_v, seg_a = [0.0], [p0], [v0], [a0]
-    for t_k, a_k in maneuvers:
-        dt = t_k - seg_t[-1]
-        seg_p.append(seg_p[-1] + dt * seg_v[-1] + 0.5 * dt * dt * seg_a[-1])  # eq. (2)
-        seg_v.append(seg_v[-1] + dt * seg_a[-1])
-        seg_a.append(a_k)
-        seg_t.append(t_k)
-    return np.array(seg_t), np.array(seg_p), np.array(seg_v), np.array(seg_a)
-
-
-def _evaluate(
-    segs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], times: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Centre positions (T, 3) m and velocities (T, 3) m/s at ``times`` (s), NED."""
-    seg_t, seg_p, seg_v, seg_a = segs
-    k = np.maximum(np.searchsorted(seg_t, times, side="right") - 1, 0)
-    dt = (times - seg_t[k])[:, None]
-    a = seg_a[k]
-    return seg_p[k] + dt * seg_v[k] + 0.5 * dt * dt * a, seg_v[k] + dt * a  # eq. (2)
 
 
 def _surface_gap(a: ObstacleMotion, b: ObstacleMotion, times: np.ndarray) -> float:
@@ -688,9 +326,12 @@ def generate_encounter(
     faults = faults or FaultConfig()
     cls = str(rng.choice(cfg.classes))
     clear = bool(rng.random() < cfg.clear_fraction)
-    range_m = LidarParams().range_m
-    margin = TrackingParams().safety_margin_m
-    cruise = ControllerParams().cruise_speed_mps
+    # the parameters every encounter flies (the scenario's): the design rules use them
+    params = faults.encounter_params()
+    range_m = params.sensor.range_m
+    margin = params.tracking.safety_margin_m
+    body_radius = params.vehicle.body_radius_m
+    cruise = params.control.cruise_speed_mps
     n_obs = 1
     if cls == "multi_threat":
         n_obs = int(rng.integers(cfg.n_obstacles[0], cfg.n_obstacles[1] + 1))
@@ -703,7 +344,7 @@ def generate_encounter(
         path, _ = straight_flight(
             times, distance, cruise, cfg.straight_accel_mps2, cfg.straight_lag_s
         )
-        ctx = _Context(cfg, distance, cruise, range_m, margin, times, path, t_arr)
+        ctx = _Context(cfg, distance, cruise, range_m, margin, body_radius, times, path, t_arr)
         plan = _plan(rng, cfg, cls, n_obs)
         motions: list[ObstacleMotion] = []
         designs: list[ObstacleDesign] = []
@@ -739,7 +380,6 @@ def generate_encounter(
         )
 
     enc_id = encounter_id(index)
-    params = faults.apply(AllParams())
     notes = _notes(enc_id, cls, clear, sim_seed, designs, label)
     scen = Scenario(
         name=enc_id,

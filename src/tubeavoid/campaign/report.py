@@ -7,8 +7,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tubeavoid.campaign.runner import REFERENCE, CampaignConfig, manifest
-from tubeavoid.campaign.stats import SAFETY_MARGIN_M, summarize
+from tubeavoid.campaign.config import REFERENCE, CampaignConfig
+from tubeavoid.campaign.folder import manifest
+from tubeavoid.campaign.stats import summarize
 
 FIGURES = {
     "min_separation_cdf": "min_separation_cdf.png",
@@ -20,7 +21,7 @@ FIGURES = {
 
 def build_summary(config: CampaignConfig, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The ``summary.json`` document: per-algorithm statistics plus ``campaign``."""
-    summary = summarize(rows, config.algorithms)
+    summary = summarize(rows, config.algorithms, config.params.tracking.safety_margin_m)
     n_enc = len({r["encounter_id"] for r in rows})
     summary["campaign"] = {
         **manifest(config)["config"],
@@ -45,7 +46,9 @@ def write_figures(
     algs = list(config.algorithms)
     ok = [r for r in rows if r["outcome"] != "error"]
     min_sep = {a: [r["min_separation_m"] for r in ok if r["algorithm"] == a] for a in algs}
-    plot_min_separation_cdf(min_sep, out_dir / FIGURES["min_separation_cdf"], SAFETY_MARGIN_M)
+    params = config.params
+    plot_min_separation_cdf(min_sep, out_dir / FIGURES["min_separation_cdf"],
+                            params.tracking.safety_margin_m, params.vehicle.body_radius_m)
     plot_collision_rates(summary, algs, out_dir / FIGURES["collision_rates"])
     ref = {r["encounter_id"]: r for r in ok
            if r["algorithm"] == REFERENCE and r["outcome"] == "goal_reached"}
@@ -79,6 +82,7 @@ def render_report(config: CampaignConfig, summary: dict[str, Any],
                   rows: Sequence[dict[str, Any]]) -> str:
     """The Markdown text of ``report.md``."""
     algs = list(config.algorithms)
+    params = config.params
     c = summary["campaign"]
     g, f = c["generator"], c["faults"]
     lines = [
@@ -182,18 +186,20 @@ def render_report(config: CampaignConfig, summary: dict[str, Any],
     lines += [
         "## Definitions",
         "",
-        f"- Collision: {d['collision']} (0.4 m); the run stops there.",
+        f"- Collision: {d['collision']} ({params.vehicle.body_radius_m:g} m); the run stops "
+        "there.",
         f"- Margin violation: {d['margin_violation']}.",
         f"- Overheads: goal time and path length minus those of the {d['overhead_baseline']}, "
         "over runs that reached the goal.",
         f"- Nuisance rate: among encounters that would have passed clear ({d['nuisance_basis']}), "
         f"the fraction of runs with a maneuver, i.e. {d['maneuver']}.",
         f"- Intervals: {d['confidence']}.",
-        "- Encounter design (kinematic straight flight, 3.4 m/s^2 to 3.4 m/s): collision "
+        f"- Encounter design (kinematic straight flight, {g['straight_accel_mps2']:g} m/s^2 to "
+        f"{params.control.cruise_speed_mps:g} m/s): collision "
         "courses put the obstacle centre within half its radius of the straight-flight "
         "position at the planned crossing; clear encounters pass "
         f"{g['clear_separation_m'][0]}-{g['clear_separation_m'][1]} m from it. Each obstacle "
-        "starts outside the 20 m sensor range and enters it at least "
+        f"starts outside the {params.sensor.range_m:g} m sensor range and enters it at least "
         f"{g['min_warning_s']} s before its planned crossing (multi-threat: the first obstacle "
         "collides, the others come within the safety margin).",
         "",

@@ -4,10 +4,11 @@ Definitions (per algorithm, over its rows without a run error):
 
 ``collision_rate``
     fraction of runs that ended in a collision (separation below the body
-    radius, 0.4 m), with a 95 % Wilson score interval.
+    radius, ``VehicleParams.body_radius_m``), with a 95 % Wilson score interval.
 ``margin_violation_rate``
     fraction whose minimum separation (vehicle centre to obstacle surface)
-    fell below the safety margin (2 m); collisions included.
+    fell below the safety margin (``TrackingParams.safety_margin_m`` of the
+    campaign's encounters); collisions included.
 ``goal_reached_rate``
     fraction that reached the goal within the time limit.
 ``min_separation_m``
@@ -32,11 +33,13 @@ from typing import Any
 import numpy as np
 from scipy.stats import norm
 
-from tubeavoid.campaign.generator import CLASSES
-from tubeavoid.campaign.runner import ALGORITHMS, REFERENCE
+from tubeavoid.campaign.config import ALGORITHMS, CLASSES, REFERENCE
+from tubeavoid.params import TrackingParams
 
-SAFETY_MARGIN_M = 2.0
-"""Safety margin of the margin-violation and clear tests, m (TrackingParams default)."""
+
+def _margin(margin: float | None) -> float:
+    """The given safety margin, m, or the parameters' default."""
+    return TrackingParams().safety_margin_m if margin is None else float(margin)
 
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -119,13 +122,15 @@ def _core(rows: Sequence[dict[str, Any]], margin: float) -> dict[str, Any]:
 
 
 def clear_encounters(
-    rows: Sequence[dict[str, Any]], margin: float = SAFETY_MARGIN_M
+    rows: Sequence[dict[str, Any]], margin: float | None = None
 ) -> tuple[set[str], str]:
     """Encounters that would have passed clear, and the basis used.
 
     With ``none`` rows: those whose ``none`` run did not collide and kept its
-    minimum separation above ``margin`` (m). Otherwise the generator's design.
+    minimum separation above ``margin`` (m; default ``TrackingParams().safety_margin_m``).
+    Otherwise the generator's design.
     """
+    margin = _margin(margin)
     none_rows = [r for r in rows if r["algorithm"] == "none" and r["outcome"] != "error"]
     if none_rows:
         ids = {
@@ -142,18 +147,19 @@ def clear_encounters(
 def summarize(
     rows: Sequence[dict[str, Any]],
     algorithms: Sequence[str] | None = None,
-    margin: float = SAFETY_MARGIN_M,
+    margin: float | None = None,
 ) -> dict[str, Any]:
     """Per-algorithm statistics of a campaign's result rows (see module docstring).
 
     Parameters
     ----------
     rows : sequence of dict
-        ``results.csv`` rows (:data:`tubeavoid.campaign.runner.ROW_FIELDS`).
+        ``results.csv`` rows (:data:`tubeavoid.campaign.results.ROW_FIELDS`).
     algorithms : sequence of str, optional
         Order of the algorithms (default: those present, in tube, cone, none order).
-    margin : float
-        Safety margin, m.
+    margin : float, optional
+        Safety margin, m: that of the campaign's scenarios
+        (:attr:`CampaignConfig.params`); default ``TrackingParams().safety_margin_m``.
 
     Returns
     -------
@@ -161,6 +167,7 @@ def summarize(
         ``{algorithm: {...}, ..., "definitions": {...}, "generator_check": {...},
         "paired": {...}}``.
     """
+    margin = _margin(margin)
     if algorithms is None:
         present = {r["algorithm"] for r in rows}
         algorithms = [a for a in ALGORITHMS if a in present]

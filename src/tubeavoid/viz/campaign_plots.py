@@ -33,8 +33,8 @@ def _save(fig, path: Path) -> Path:
 def plot_min_separation_cdf(
     min_sep: Mapping[str, Sequence[float]],
     path: str | Path,
-    safety_margin_m: float = 2.0,
-    body_radius_m: float = 0.4,
+    safety_margin_m: float,
+    body_radius_m: float,
 ) -> Path:
     """Empirical CDF of the per-run minimum separation (m), one curve per algorithm.
 

@@ -1,8 +1,9 @@
-"""Click commands ``campaign`` and ``sweep`` (registered by ``tubeavoid.cli``).
+"""Click commands ``campaign`` and ``sweep`` (registered by :mod:`tubeavoid.cli`).
 
 Heavy modules (numpy, the simulator, matplotlib, dask) are imported inside
-the command functions. User errors raise :class:`CampaignUsageError` (exit
-code 2, one line on stderr) or ``click.BadParameter``.
+the command functions. User errors raise :class:`~tubeavoid.cli_common.UserError`
+(exit code 2, one line on stderr) or ``click.BadParameter``; a campaign whose
+runs errored ends with exit code 3 after writing its report.
 """
 
 from __future__ import annotations
@@ -10,15 +11,23 @@ from __future__ import annotations
 import importlib
 import json
 import math
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
 
-ALGORITHM_NAMES = ("tube", "cone", "none")
+from tubeavoid.cli_common import (
+    EXIT_RUNS_FAILED,
+    Progress,
+    UserError,
+    algorithm_names,
+    check_out,
+)
+
 CLASS_NAMES = ("head_on", "crossing", "overtaking", "vertical", "multi_threat", "maneuvering")
+"""Encounter classes (``tubeavoid.campaign.config.CLASSES``; copied so that ``--help`` stays
+light; a unit test checks that they agree)."""
 
 SWEEP_FAULTS: dict[str, tuple[str, str, str]] = {
     "range-noise": ("faults", "range_noise_std_m", "m"),
@@ -31,22 +40,41 @@ SWEEP_FAULTS: dict[str, tuple[str, str, str]] = {
 """Sweepable fault name -> (config group, field, unit)."""
 
 
-class CampaignUsageError(click.ClickException):
-    """A user error: one line on stderr, exit code 2."""
+FAULT_OPTIONS: dict[str, str] = {
+    "range_noise_std_m": "--range-noise",
+    "point_dropout_prob": "--point-dropout",
+    "scan_dropout_prob": "--scan-dropout",
+    "latency_s": "--latency",
+    "clutter_points": "--clutter",
+}
+"""FaultConfig field -> its option."""
 
-    exit_code = 2
+
+class RunsFailed(click.ClickException):
+    """The campaign finished, but some runs errored: exit code 3."""
+
+    exit_code = EXIT_RUNS_FAILED
 
     def show(self, file: Any = None) -> None:  # noqa: D102 - click API
         click.echo(f"tubeavoid: error: {self.format_message()}", err=True)
 
 
+class _AlgorithmsOption(click.Option):
+    """``--algorithms``, whose help lists the algorithms when it is shown."""
+
+    def get_help_record(self, ctx: click.Context) -> tuple[str, str] | None:  # noqa: D102
+        self.help = f"Comma-separated: {', '.join(algorithm_names())}."
+        return super().get_help_record(ctx)
+
+
 # ------------------------------------------------------------ option parsing
 def _algorithms(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in value.split(",") if v.strip())
-    bad = [n for n in names if n not in ALGORITHM_NAMES]
+    known = algorithm_names()
+    bad = [n for n in names if n not in known]
     if not names or bad:
         raise click.BadParameter(
-            f"{', '.join(bad) or 'nothing given'}: choose from {', '.join(ALGORITHM_NAMES)}"
+            f"{', '.join(bad) or 'nothing given'}: choose from {', '.join(known)}"
         )
     if len(set(names)) != len(names):
         raise click.BadParameter("each algorithm may be given once")
@@ -88,6 +116,21 @@ def _levels(ctx: click.Context, param: click.Parameter, value: str) -> tuple[flo
     return levels
 
 
+def _fault(field: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
+    """Callback checking one fault option against the bounds of its parameter (params.py)."""
+
+    def check(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+        from tubeavoid.campaign.config import FaultConfig
+
+        try:
+            FaultConfig(**{field: value})
+        except ValueError as exc:
+            raise click.BadParameter(str(exc)) from None
+        return value
+
+    return check
+
+
 def _trial(ctx: click.Context, param: click.Parameter, value: str | None):
     if value is None:
         return None
@@ -109,7 +152,7 @@ def _common_options(func: Callable) -> Callable:
         click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
                      help="Campaign seed: the same seed gives the same encounters."),
         click.option("--algorithms", default="tube,cone,none", show_default=True,
-                     callback=_algorithms, help="Comma-separated: tube, cone, none."),
+                     callback=_algorithms, cls=_AlgorithmsOption),
         click.option("--workers", type=click.IntRange(min=1), default=None,
                      help="Local worker processes [default: the core count]."),
         click.option("--scheduler", metavar="ADDRESS", default=None,
@@ -139,15 +182,26 @@ def _common_options(func: Callable) -> Callable:
                      help="Probability that an obstacle of another class maneuvers too "
                      "[default: 0]."),
         click.option("--range-noise", type=click.FloatRange(min=0), default=0.0,
-                     show_default=True, help="LiDAR range noise standard deviation, m."),
+                     show_default=True,
+                     callback=_fault("range_noise_std_m"),
+                     help="LiDAR range noise standard deviation, m."),
         click.option("--point-dropout", type=click.FloatRange(0, 1, max_open=True),
-                     default=0.0, show_default=True, help="Probability a LiDAR point is lost."),
+                     default=0.0, show_default=True,
+                     callback=_fault("point_dropout_prob"),
+                     help="Probability a LiDAR point is lost."),
         click.option("--scan-dropout", type=click.FloatRange(0, 1, max_open=True),
-                     default=0.0, show_default=True, help="Probability a whole scan is lost."),
+                     default=0.0, show_default=True,
+                     callback=_fault("scan_dropout_prob"),
+                     help="Probability a whole scan is lost."),
         click.option("--latency", type=click.FloatRange(min=0), default=0.0, show_default=True,
+                     callback=_fault("latency_s"),
                      help="Scan latency, s."),
         click.option("--clutter", type=click.IntRange(min=0), default=0, show_default=True,
+                     callback=_fault("clutter_points"),
                      help="Spurious LiDAR points per scan."),
+        click.option("--quiet", "-q", is_flag=True,
+                     help="No progress on stderr (bars on a terminal, else a line every few "
+                     "seconds)."),
         click.option("--trial", default=None, callback=_trial, hidden=True,
                      help="MODULE:FUNCTION trial(encounter, algorithm, seed) -> metrics, "
                      "instead of the simulator (for tests and custom studies)."),
@@ -159,8 +213,7 @@ def _common_options(func: Callable) -> Callable:
 
 def _config(kw: dict[str, Any]):
     """CampaignConfig from the parsed options."""
-    from tubeavoid.campaign.generator import FaultConfig, GeneratorConfig
-    from tubeavoid.campaign.runner import CampaignConfig
+    from tubeavoid.campaign.config import CampaignConfig, FaultConfig, GeneratorConfig
 
     gen_opts = {
         "classes": kw["classes"],
@@ -188,41 +241,29 @@ def _config(kw: dict[str, Any]):
             generator=generator, faults=faults,
         )
     except ValueError as exc:
-        raise CampaignUsageError(str(exc)) from None
+        raise UserError(str(exc)) from None
 
 
 def _run_one(config, out: Path, kw: dict[str, Any], label: str) -> dict[str, Any]:
-    """Run or resume one campaign with a progress bar; write its report; return the summary."""
-    from tqdm import tqdm
-
+    """Run or resume one campaign with progress on stderr; write its report; return the summary."""
+    from tubeavoid.campaign.config import CampaignError
     from tubeavoid.campaign.generator import GenerationError
     from tubeavoid.campaign.report import finalize
-    from tubeavoid.campaign.runner import CampaignError, run_campaign
+    from tubeavoid.campaign.runner import run_campaign
 
-    bar = tqdm(desc=label, unit="run", file=sys.stderr, disable=None, dynamic_ncols=True)
-
-    def progress(done: int, total: int) -> None:
-        if bar.total != total:
-            bar.total = total
-            bar.n = done
-            bar.refresh()
-        else:
-            bar.update(done - bar.n)
-
-    try:
-        run = run_campaign(
-            config, out, workers=kw["workers"], scheduler=kw["scheduler"], trial=kw["trial"],
-            progress=progress,
-        )
-    except (CampaignError, GenerationError) as exc:
-        raise CampaignUsageError(str(exc)) from None
-    except KeyboardInterrupt:
-        bar.close()
-        click.echo(f"interrupted; rows so far are in {out / 'results.csv'}: rerun the same "
-                   "command to resume", err=True)
-        raise
-    finally:
-        bar.close()
+    with Progress("runs", quiet=kw["quiet"]) as progress:
+        try:
+            run = run_campaign(
+                config, out, workers=kw["workers"], scheduler=kw["scheduler"], trial=kw["trial"],
+                progress=lambda done, total: progress(label, done, total),
+            )
+        except (CampaignError, GenerationError) as exc:
+            raise UserError(str(exc)) from None
+        except KeyboardInterrupt:
+            progress.close()
+            click.echo(f"interrupted; rows so far are in {out / 'results.csv'}: rerun the same "
+                       "command to resume", err=True)
+            raise
     if run.resumed and run.ran:
         click.echo(f"resumed {out}: {run.resumed} rows were there, {run.ran} run now", err=True)
     return finalize(out, config, run.rows)
@@ -260,7 +301,7 @@ def campaign(**kw: Any) -> None:
     resumes where it stopped when started again with the same arguments.
     """
     config = _config(kw)
-    out = Path(kw["out"])
+    out = check_out(kw["out"])
     summary = _run_one(config, out, kw, "campaign")
     click.echo(_table(summary, config.algorithms))
     click.echo(f"wrote {out / 'results.csv'}, {out / 'summary.json'}, {out / 'report.md'}")
@@ -281,7 +322,7 @@ def sweep(**kw: Any) -> None:
     OUT/FAULT-LEVEL/ (a full campaign each, resumable), OUT/sweep.json and
     OUT/sweep_FAULT.png.
     """
-    from tubeavoid.campaign.runner import config_replace
+    from tubeavoid.campaign.config import config_replace
 
     fault = kw["fault"]
     group, name, unit = SWEEP_FAULTS[fault]
@@ -293,7 +334,7 @@ def sweep(**kw: Any) -> None:
     if fault == "maneuvering-fraction" and any(v > 1 for v in levels):
         raise click.BadParameter("fractions must be at most 1", param_hint="--levels")
     base = _config(kw)
-    out = Path(kw["out"])
+    out = check_out(kw["out"])
     results: dict[str, list[dict[str, Any]]] = {a: [] for a in base.algorithms}
     folders = []
     for level in levels:
@@ -301,7 +342,7 @@ def sweep(**kw: Any) -> None:
         try:
             config = config_replace(base, **{f"{group}__{name}": value})
         except ValueError as exc:
-            raise CampaignUsageError(str(exc)) from None
+            raise UserError(str(exc)) from None
         sub = f"{fault}-{value:g}"
         folders.append(sub)
         summary = _run_one(config, out / sub, kw, f"{fault}={value:g}")
@@ -338,25 +379,3 @@ def sweep(**kw: Any) -> None:
         pts = ", ".join(f"{p['level']:g}: {p['collision_rate']:.3f}" for p in results[a])
         click.echo(f"{a:<5} collision rate by {fault}: {pts}")
     click.echo(f"wrote {out / 'sweep.json'} and {png}")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m tubeavoid.campaign``: both commands in a small group."""
-
-    @click.group()
-    def group() -> None:
-        """Encounter campaigns."""
-
-    group.add_command(campaign)
-    group.add_command(sweep)
-    try:
-        group.main(args=argv, prog_name="tubeavoid", standalone_mode=False)
-    except click.exceptions.Abort:
-        click.echo("tubeavoid: aborted", err=True)
-        return 130
-    except click.ClickException as exc:
-        exc.show()
-        return 2
-    except click.exceptions.Exit as exc:
-        return exc.exit_code
-    return 0
