@@ -275,15 +275,25 @@ def _table(summary: dict[str, Any], algorithms: tuple[str, ...]) -> str:
         return "-" if v is None else f"{v:.3f} [{c[0]:.3f}, {c[1]:.3f}]"
 
     lines = [f"{'algorithm':<9} {'n':>5}  {'collision rate [95% CI]':<25} "
-             f"{'sep < margin':<25} {'goal reached':<25} nuisance"]
+             f"{'sep < margin':<25} {'goal reached':<25} {'nuisance':<25} errors"]
     for a in algorithms:
         s = summary[a]
         lines.append(
             f"{a:<9} {s['n']:>5}  {ci(s, 'collision_rate'):<25} "
             f"{ci(s, 'margin_violation_rate'):<25} {ci(s, 'goal_reached_rate'):<25} "
-            f"{ci(s, 'nuisance_rate')}"
+            f"{ci(s, 'nuisance_rate'):<25} {s['errors']}"
         )
     return "\n".join(lines)
+
+
+def _failed(summary: dict[str, Any]) -> int:
+    """Rows of failed runs in a campaign's summary (the reference rows included)."""
+    return sum(summary["campaign"]["error_rows"].values())
+
+
+def _failure_message(failed: int, where: str) -> str:
+    return (f"{failed} runs failed (their rows in {where} have outcome 'error' and the "
+            "message in the 'error' column); rerun the same command to retry them")
 
 
 # ------------------------------------------------------------------ commands
@@ -298,13 +308,23 @@ def campaign(**kw: Any) -> None:
     OUT/results.csv (one row per encounter and algorithm, appended as runs
     finish, plus an obstacle-free 'straight' reference row per encounter),
     OUT/summary.json, OUT/report.md and PNG figures. An interrupted campaign
-    resumes where it stopped when started again with the same arguments.
+    resumes where it stopped when started again with the same arguments
+    (failed runs are run again); the same arguments with a larger --n fly
+    only the new encounters. One campaign at a time may use a folder.
+
+    Exit codes: 0 every run done; 2 a user error (bad option, unwritable or
+    busy --out, a folder of another campaign, a malformed results.csv line,
+    an unreachable scheduler, a lost worker); 3 the campaign finished but
+    some runs failed (counted per algorithm in the table and summary.json).
     """
     config = _config(kw)
     out = check_out(kw["out"])
     summary = _run_one(config, out, kw, "campaign")
     click.echo(_table(summary, config.algorithms))
     click.echo(f"wrote {out / 'results.csv'}, {out / 'summary.json'}, {out / 'report.md'}")
+    failed = _failed(summary)
+    if failed:
+        raise RunsFailed(_failure_message(failed, str(out / "results.csv")))
 
 
 @click.command("sweep")
@@ -320,7 +340,8 @@ def sweep(**kw: Any) -> None:
 
     The other fault options stay as given for every level. Writes
     OUT/FAULT-LEVEL/ (a full campaign each, resumable), OUT/sweep.json and
-    OUT/sweep_FAULT.png.
+    OUT/sweep_FAULT.png. Exit codes as for `campaign`: 3 when runs of any
+    level failed.
     """
     from tubeavoid.campaign.config import config_replace
 
@@ -337,6 +358,7 @@ def sweep(**kw: Any) -> None:
     out = check_out(kw["out"])
     results: dict[str, list[dict[str, Any]]] = {a: [] for a in base.algorithms}
     folders = []
+    failed = 0
     for level in levels:
         value: float | int = int(level) if fault == "clutter" else float(level)
         try:
@@ -346,12 +368,14 @@ def sweep(**kw: Any) -> None:
         sub = f"{fault}-{value:g}"
         folders.append(sub)
         summary = _run_one(config, out / sub, kw, f"{fault}={value:g}")
+        failed += _failed(summary)
         for a in base.algorithms:
             s = summary[a]
             results[a].append({
                 "level": value,
                 "folder": sub,
                 "n": s["n"],
+                "errors": s["errors"],
                 "collision_rate": s["collision_rate"],
                 "collision_rate_ci95": s["collision_rate_ci95"],
                 "margin_violation_rate": s["margin_violation_rate"],
@@ -379,3 +403,5 @@ def sweep(**kw: Any) -> None:
         pts = ", ".join(f"{p['level']:g}: {p['collision_rate']:.3f}" for p in results[a])
         click.echo(f"{a:<5} collision rate by {fault}: {pts}")
     click.echo(f"wrote {out / 'sweep.json'} and {png}")
+    if failed:
+        raise RunsFailed(_failure_message(failed, f"{out}/*/results.csv"))

@@ -95,7 +95,6 @@ def test_other_arguments_are_refused(tmp_path):
     run_campaign(CampaignConfig(n=2, seed=1, algorithms=("none",)), out, workers=1,
                  trial=kinematic_trial)
     for other in (
-        CampaignConfig(n=3, seed=1, algorithms=("none",)),
         CampaignConfig(n=2, seed=2, algorithms=("none",)),
         CampaignConfig(n=2, seed=1, algorithms=("none", "tube")),
         CampaignConfig(n=2, seed=1, algorithms=("none",),

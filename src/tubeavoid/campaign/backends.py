@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import socket
 import threading
 import time
 from collections.abc import Iterator, Sequence
@@ -93,9 +94,52 @@ def run_pool(tasks: Sequence[Task], workers: int) -> Iterator[dict[str, Any]]:
         pool.shutdown(wait=not pending, cancel_futures=True)
 
 
+SCHEDULER_PROBE_S = 3.0
+"""Longest wait for the scheduler's port to answer before a campaign gives up, s."""
+
+
+def check_scheduler(address: str, timeout_s: float = SCHEDULER_PROBE_S) -> None:
+    """Fail fast on a malformed or unreachable ``tcp://`` / ``tls://`` scheduler address.
+
+    The port is probed with a plain TCP connection (at most
+    :data:`SCHEDULER_PROBE_S`), before Dask is imported: a Dask client that
+    cannot connect takes tens of seconds to give up.
+
+    Raises
+    ------
+    CampaignError
+        One line: the address is not ``[tcp://]HOST:PORT``, or nothing answers there.
+    """
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme not in ("tcp", "tls"):
+        return  # other transports (inproc, ucx, ws): left to Dask
+    host, colon, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise CampaignError(
+            f"scheduler {address!r} is not an address of the form tcp://HOST:PORT"
+        )
+    try:
+        with socket.create_connection((host, int(port)), timeout=min(timeout_s,
+                                                                     SCHEDULER_PROBE_S)):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        raise CampaignError(
+            f"cannot connect to the Dask scheduler at {address}: {reason}"
+        ) from None
+
+
 def run_dask(
     tasks: Sequence[Task], address: str, timeout_s: float
 ) -> Iterator[dict[str, Any]]:
+    """Run the tasks on a Dask cluster; a lost worker or scheduler is a :class:`CampaignError`.
+
+    Every task catches its own exceptions (:func:`execute_task`), so a future
+    that fails is the cluster's failure, not the run's.
+    """
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -106,14 +150,25 @@ def run_dask(
         client = Client(address, timeout=timeout_s, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise CampaignError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
+    futures = []
     try:
         futures = [client.submit(execute_task, t, pure=False) for t in tasks]
-        try:
-            for fut in as_completed(futures, loop=client.loop):
-                yield fut.result()
-        finally:
-            client.cancel(futures)
+        for fut in as_completed(futures, loop=client.loop):
+            try:
+                row = fut.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker, CommClosedError, ...
+                raise CampaignError(
+                    f"the Dask cluster failed ({type(exc).__name__}: "
+                    f"{' '.join(str(exc).split())}); the rows written "
+                    "so far are kept: rerun the same command to resume"
+                ) from None
+            yield row
     finally:
-        client.close()
-
-
+        try:
+            client.cancel(futures)
+        except Exception:  # noqa: BLE001, S110 - the cluster may be gone already
+            pass
+        try:
+            client.close(timeout=timeout_s)
+        except Exception:  # noqa: BLE001, S110
+            pass

@@ -23,12 +23,16 @@ def build_summary(config: CampaignConfig, rows: Sequence[dict[str, Any]]) -> dic
     """The ``summary.json`` document: per-algorithm statistics plus ``campaign``."""
     summary = summarize(rows, config.algorithms, config.params.tracking.safety_margin_m)
     n_enc = len({r["encounter_id"] for r in rows})
+    errors = {a: sum(1 for r in rows if r["algorithm"] == a and r["outcome"] == "error")
+              for a in (*config.algorithms, REFERENCE)}
     summary["campaign"] = {
         **manifest(config)["config"],
         "encounters_with_results": n_enc,
         "rows": len(rows),
         "reference_rows": sum(1 for r in rows if r["algorithm"] == REFERENCE),
-        "complete": len(rows) == config.n * (len(config.algorithms) + 1),
+        "error_rows": errors,
+        "complete": (len(rows) == config.n * (len(config.algorithms) + 1)
+                     and not any(errors.values())),
     }
     return summary
 
@@ -78,6 +82,13 @@ def _ci(s: dict, key: str) -> str:
     return f"{value:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"
 
 
+def _incomplete(c: dict[str, Any]) -> str:
+    failed = sum(c["error_rows"].values())
+    if failed:
+        return f" (INCOMPLETE: {failed} runs failed; rerun the same command to retry them)"
+    return "" if c["complete"] else " (INCOMPLETE: some runs are missing)"
+
+
 def render_report(config: CampaignConfig, summary: dict[str, Any],
                   rows: Sequence[dict[str, Any]]) -> str:
     """The Markdown text of ``report.md``."""
@@ -89,7 +100,7 @@ def render_report(config: CampaignConfig, summary: dict[str, Any],
         "# Encounter campaign",
         "",
         f"{config.n} encounters, seed {config.seed}, algorithms {', '.join(algs)}"
-        f"{'' if c['complete'] else ' (INCOMPLETE: some runs are missing)'}.",
+        f"{_incomplete(c)}.",
         f"Encounter classes: {', '.join(g['classes'])}; clear near-miss fraction "
         f"{g['clear_fraction']}; maneuvering fraction {g['maneuvering_fraction']}.",
         "Faults: " + ", ".join(f"{k} = {v}" for k, v in f.items()) + ".",

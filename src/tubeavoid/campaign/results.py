@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -56,15 +57,32 @@ def format_value(value: Any) -> str:
     return str(value)
 
 
+REQUIRED_FIELDS = ("encounter_id", "algorithm", "outcome")
+"""Columns that are never empty in a row written by the runner."""
+
+
 def parse_value(text: str, kind: type) -> Any:
+    """A CSV cell as ``kind``; ``""`` is None (or ``""`` for text).
+
+    Raises
+    ------
+    ValueError
+        The text is not a value of that kind (the runner writes ``true``/``false``
+        for booleans and only finite numbers).
+    """
     if text == "":
         return "" if kind is str else None
     if kind is bool:
+        if text not in ("true", "false"):
+            raise ValueError(f"expected true or false, got {text!r}")
         return text == "true"
     if kind is int:
         return int(text)
     if kind is float:
-        return float(text)
+        value = float(text)
+        if not math.isfinite(value):
+            raise ValueError(f"expected a finite number, got {text!r}")
+        return value
     return text
 
 
@@ -89,7 +107,9 @@ def read_results(path: str | Path, repair: bool = False) -> list[dict[str, Any]]
     Raises
     ------
     CampaignError
-        The header is not :data:`ROW_FIELDS`.
+        The header is not :data:`ROW_FIELDS`, or a complete line is not a
+        row (wrong number of cells, a cell that is not of its column's type,
+        an empty key): the message names the file and the line.
     """
     path = Path(path)
     if not path.exists():
@@ -99,21 +119,48 @@ def read_results(path: str | Path, repair: bool = False) -> list[dict[str, Any]]
     if cut < len(data) and repair:
         with path.open("r+b") as fh:
             fh.truncate(cut)
-    text = data[:cut].decode("utf-8", errors="replace")
-    lines = text.splitlines()
+    try:
+        text = data[:cut].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise CampaignError(f"{path}, line {line}: not UTF-8 text; {_FIX}") from None
+    lines = text.split("\n")[:-1]
     if not lines:
         return []
-    reader = csv.reader(lines)
-    header = next(reader)
-    if header != list(ROW_FIELDS):
+    if next(csv.reader(lines[:1])) != list(ROW_FIELDS):
         raise CampaignError(f"{path}: unexpected columns; not a results file of this version")
     rows = []
-    for values in reader:
+    for number, values in enumerate(csv.reader(lines[1:]), start=2):
         if len(values) != len(ROW_FIELDS):
-            continue
-        rows.append({k: parse_value(v, t)
-                     for (k, t), v in zip(ROW_FIELDS.items(), values, strict=True)})
+            raise CampaignError(f"{path}, line {number}: {len(values)} cells, expected "
+                                f"{len(ROW_FIELDS)}; {_FIX}")
+        row = {}
+        for (k, t), v in zip(ROW_FIELDS.items(), values, strict=True):
+            try:
+                row[k] = parse_value(v, t)
+            except ValueError as exc:
+                raise CampaignError(f"{path}, line {number}, column {k}: {exc}; {_FIX}") from None
+        empty = [k for k in REQUIRED_FIELDS if not row[k]]
+        if empty:
+            raise CampaignError(f"{path}, line {number}: empty {', '.join(empty)}; {_FIX}")
+        rows.append(row)
     return rows
+
+
+_FIX = "fix or delete that line, then rerun to resume"
+
+
+def rewrite_results(path: str | Path, rows: Iterable[dict[str, Any]]) -> None:
+    """Replace ``results.csv`` by ``rows`` atomically (a kill leaves the old file or the new)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", encoding="utf-8", newline="") as fh:
+        fh.write(",".join(ROW_FIELDS) + "\n")
+        for row in rows:
+            fh.write(format_row(row))
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
 
 
 def rows_by_key(rows: Iterable[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:

@@ -15,8 +15,13 @@ time and path length are the baseline of the time and path overheads.
 
 Resuming: rows are keyed by (encounter id, algorithm). A rerun with the same
 arguments reads ``results.csv`` (a torn last line, left by a kill during a
-write, is cut off), runs only the missing keys and appends. A folder holding a
-campaign with other arguments is refused.
+write, is cut off; any other malformed line is an error naming the file and
+line), drops the rows of failed runs (``outcome = "error"``), runs the missing
+keys and appends. The same arguments with a larger ``n`` extend a campaign:
+encounter ``i`` does not depend on ``n``, so only the new encounters are flown.
+A folder holding a campaign with other arguments, or more encounters, is
+refused. ``campaign.lock`` (an OS lock held while a campaign runs) stops a
+second campaign from writing the same folder.
 
 Execution: a trial function ``trial(encounter, algorithm, seed) -> dict``
 (navlie style; default :func:`simulate_trial`) is called for each key, in this
@@ -33,12 +38,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tubeavoid.campaign.backends import default_workers, run_dask, run_pool, run_serial
-from tubeavoid.campaign.config import REFERENCE, CampaignConfig
+from tubeavoid.campaign.backends import (
+    check_scheduler,
+    default_workers,
+    run_dask,
+    run_pool,
+    run_serial,
+)
+from tubeavoid.campaign.config import REFERENCE, CampaignConfig, CampaignError
 from tubeavoid.campaign.encounter import Encounter
-from tubeavoid.campaign.folder import prepare_folder, write_encounters
+from tubeavoid.campaign.folder import RESULTS_CSV, FolderLock, prepare_folder, write_encounters
 from tubeavoid.campaign.generator import generate_encounters
-from tubeavoid.campaign.results import ResultsWriter, read_results, rows_by_key
+from tubeavoid.campaign.results import ResultsWriter, read_results, rewrite_results, rows_by_key
 from tubeavoid.campaign.trial import Task, Trial, simulate_trial
 
 
@@ -56,7 +67,9 @@ class CampaignRun:
     ran : int
         Runs executed by this call.
     resumed : int
-        Rows already present when it started.
+        Good rows already present when it started (not run again).
+    retried : int
+        Error rows dropped at the start and run again.
     """
 
     out_dir: Path
@@ -64,6 +77,16 @@ class CampaignRun:
     rows: list[dict[str, Any]]
     ran: int
     resumed: int
+    retried: int = 0
+
+    @property
+    def errors(self) -> dict[str, int]:
+        """Algorithm (and ``"straight"``) -> rows whose run failed (``outcome = "error"``)."""
+        out: dict[str, int] = {}
+        for r in self.rows:
+            if r["outcome"] == "error":
+                out[r["algorithm"]] = out.get(r["algorithm"], 0) + 1
+        return out
 
 
 def run_keys(config: CampaignConfig) -> tuple[str, ...]:
@@ -99,7 +122,8 @@ def run_campaign(
         :func:`simulate_trial`); must be picklable (a module-level function)
         for worker processes.
     progress : callable, optional
-        ``progress(done, total)`` after each row (and once at the start).
+        ``progress(done, total)`` after each row (and once at the start, with
+        the rows already done); the CLI draws its progress from it.
     encounters : list of Encounter, optional
         Already generated encounters of ``config`` (saves regenerating).
     scheduler_timeout_s : float
@@ -112,16 +136,51 @@ def run_campaign(
     Raises
     ------
     CampaignError
-        Folder or scheduler problems.
+        Folder problems (other arguments, a malformed ``results.csv`` line,
+        another campaign holding the folder's lock), an unreachable
+        scheduler, or a lost worker (the rows written so far are kept).
     """
     out = prepare_folder(out_dir, config, write=False)
-    if encounters is None:
-        encounters = generate_encounters(config.n, config.seed, config.generator, config.faults)
-    prepare_folder(out, config)
-    write_encounters(encounters, out)
-    csv_path = out / "results.csv"
-    done = rows_by_key(read_results(csv_path, repair=True))
-    trial = trial or simulate_trial
+    if scheduler is not None:
+        check_scheduler(scheduler, scheduler_timeout_s)
+    lock = FolderLock(out).acquire() if out.is_dir() else None
+    try:
+        if encounters is None:
+            encounters = generate_encounters(config.n, config.seed, config.generator,
+                                             config.faults)
+        if lock is None:
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise CampaignError(f"cannot create {out}: {exc.strerror}") from None
+            lock = FolderLock(out).acquire()
+        # checked again under the lock: another campaign may have started here meanwhile
+        prepare_folder(out, config)
+        write_encounters(encounters, out)
+        return _run_locked(config, out, encounters, trial or simulate_trial, workers,
+                           scheduler, scheduler_timeout_s, progress)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run_locked(
+    config: CampaignConfig,
+    out: Path,
+    encounters: list[Encounter],
+    trial: Trial,
+    workers: int | None,
+    scheduler: str | None,
+    scheduler_timeout_s: float,
+    progress: Callable[[int, int], Any] | None,
+) -> CampaignRun:
+    csv_path = out / RESULTS_CSV
+    present = read_results(csv_path, repair=True)
+    good = [r for r in present if r["outcome"] != "error"]
+    retried = len(rows_by_key(present)) - len(rows_by_key(good))
+    if len(good) < len(present):
+        rewrite_results(csv_path, good)
+    done = rows_by_key(good)
     tasks = [
         Task(enc, alg, trial)
         for enc in encounters
@@ -149,6 +208,4 @@ def run_campaign(
     finally:
         rows_iter.close()
     rows = list(rows_by_key(read_results(csv_path)).values())
-    return CampaignRun(out, encounters, rows, ran, resumed)
-
-
+    return CampaignRun(out, encounters, rows, ran, resumed, retried)
