@@ -248,7 +248,6 @@ def _run_one(config, out: Path, kw: dict[str, Any], label: str) -> dict[str, Any
     """Run or resume one campaign with progress on stderr; write its report; return the summary."""
     from tubeavoid.campaign.config import CampaignError
     from tubeavoid.campaign.generator import GenerationError
-    from tubeavoid.campaign.report import finalize
     from tubeavoid.campaign.runner import run_campaign
 
     with Progress("runs", quiet=kw["quiet"]) as progress:
@@ -266,6 +265,8 @@ def _run_one(config, out: Path, kw: dict[str, Any], label: str) -> dict[str, Any
             raise
     if run.resumed and run.ran:
         click.echo(f"resumed {out}: {run.resumed} rows were there, {run.ran} run now", err=True)
+    from tubeavoid.campaign.report import finalize  # scipy and matplotlib: only at the end
+
     return finalize(out, config, run.rows)
 
 

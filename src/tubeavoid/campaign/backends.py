@@ -130,6 +130,81 @@ def check_scheduler(address: str, timeout_s: float = SCHEDULER_PROBE_S) -> None:
         raise CampaignError(
             f"cannot connect to the Dask scheduler at {address}: {reason}"
         ) from None
+    _check_identity(address, min(timeout_s, SCHEDULER_PROBE_S))
+
+
+def _check_identity(address: str, timeout_s: float) -> None:
+    """Ask the peer who it is (Dask's ``identity`` call) within ``timeout_s``.
+
+    Whatever answers on the port must be a Dask scheduler: a silent peer
+    would keep a Dask client waiting forever, and one that sends other bytes
+    makes it fail in odd ways.
+    """
+    import asyncio
+
+    try:
+        asyncio.get_running_loop()
+        return  # inside an event loop (a notebook, say): leave the check to the client
+    except RuntimeError:
+        pass
+    try:
+        from distributed.core import rpc
+    except ImportError:
+        raise CampaignError(
+            "--scheduler needs Dask distributed: pip install 'tubeavoid[parallel]'"
+        ) from None
+
+    async def identity() -> Any:
+        peer = rpc(address, timeout=timeout_s)
+        try:
+            return await asyncio.wait_for(peer.identity(), timeout_s)
+        finally:
+            await peer.close_rpc()
+
+    try:
+        who = asyncio.run(identity())
+    except Exception as exc:  # noqa: BLE001 - whatever the peer did, one line for the user
+        reason = " ".join(str(exc).split())[:200]
+        raise CampaignError(
+            f"no Dask scheduler answers at {address} within {timeout_s:g} s "
+            f"({type(exc).__name__}{': ' + reason if reason else ''})"
+        ) from None
+    kind = who.get("type") if isinstance(who, dict) else None
+    if kind != "Scheduler":
+        raise CampaignError(f"{address} is a Dask {kind or 'peer'}, not a scheduler")
+
+
+def _connect(client_class: Any, address: str, timeout_s: float) -> Any:
+    """A Dask client of the scheduler at ``address``, or a one-line :class:`CampaignError`.
+
+    A client whose connection failed is closed here with a short timeout:
+    left to the garbage collector, its ``__del__`` would wait twice the
+    connect timeout and print a traceback at exit. Anything may answer on a
+    port (a proxy, another service), so every failure is caught.
+    """
+    client = client_class.__new__(client_class)
+    try:
+        client.__init__(address, timeout=timeout_s, set_as_default=False)
+    except Exception as exc:  # noqa: BLE001 - whatever the peer sent, one line for the user
+        _abandon(client)
+        reason = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise CampaignError(
+            f"cannot connect to the Dask scheduler at {address}: {type(exc).__name__}: {reason}"
+        ) from None
+    return client
+
+
+def _abandon(client: Any) -> None:
+    """Close a half-made client quickly and keep its ``__del__`` from closing it again."""
+    try:
+        client.close(timeout=1)
+    except Exception:  # noqa: BLE001, S110 - nothing more to do with it
+        pass
+    client.__class__ = _Closed
+
+
+class _Closed:
+    """What an abandoned client becomes: an object without ``__del__``."""
 
 
 def run_dask(
@@ -146,10 +221,7 @@ def run_dask(
         raise CampaignError(
             "--scheduler needs Dask distributed: pip install 'tubeavoid[parallel]'"
         ) from None
-    try:
-        client = Client(address, timeout=timeout_s, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise CampaignError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
+    client = _connect(Client, address, timeout_s)
     futures = []
     try:
         futures = [client.submit(execute_task, t, pure=False) for t in tasks]
