@@ -13,7 +13,9 @@ import pytest
 from tubeavoid.scenario import load_scenario
 from tubeavoid.sim import simulate
 from tubeavoid.viz import figures as F
+from tubeavoid.viz import scene as V
 from tubeavoid.viz import series as S
+from tubeavoid.viz.style import DPI
 
 
 def _png_size(path) -> tuple[int, int]:
@@ -41,21 +43,21 @@ def test_separation_and_speed_pngs(run, tmp_path):
     marks = S.event_marks(run, "tube", [("A", "detected", 3.4, 3.35)])
     p = F.render_separation({"tube": S.separation_series(run)}, "sep", tmp_path / "s.png", marks)
     w, h = _png_size(p)
-    assert (w, h) == (round(11.5 * F.DPI), round(8.0 * F.DPI))
+    assert (w, h) == (round(11.5 * DPI), round(8.0 * DPI))
     p = F.render_speed({"tube": S.speed_series(run)}, "speed", tmp_path / "v.png", 3.4, marks)
-    assert _png_size(p)[0] == round(10.5 * F.DPI)
+    assert _png_size(p)[0] == round(10.5 * DPI)
     assert plt.get_fignums() == open_before  # renderers leave no pyplot figure behind
 
 
 def test_construction_and_trajectory_pngs(run, tmp_path):
     g = int(np.argmax(run.dec_avoid))
     cs = S.construction_series(run, g, load_scenario("sim1").params.guidance)
-    p = F.render_construction(cs, "tube", tmp_path / "c.png", paper_point=(17.7, -3.8, -2.4))
+    p = V.render_construction(cs, "tube", tmp_path / "c.png", paper_point=(17.7, -3.8, -2.4))
     assert p.stat().st_size > 20_000  # thousands of candidates drawn
     traj = S.trajectory_series({"tube": run}, [], [("now", 4.0, None, None)])
-    p = F.render_trajectory_views(traj, "views", tmp_path / "t.png")
+    p = V.render_trajectory_views(traj, "views", tmp_path / "t.png")
     w, h = _png_size(p)
-    assert w == round(12.8 * F.DPI) and 300 < h < 2000
+    assert w == round(12.8 * DPI) and 300 < h < 2000
 
 
 def test_animation_frames(run, tmp_path):

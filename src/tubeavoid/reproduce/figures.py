@@ -42,6 +42,7 @@ def _sim_figures(
 ) -> list[tuple[str, str, str, Callable[[Path], Path]]]:
     """Figure specs (file name, description, paper figure, render(path)) of one scenario."""
     from tubeavoid.viz import figures as F
+    from tubeavoid.viz import scene as V
     from tubeavoid.viz import series as S
 
     specs: list[tuple[str, str, str, Callable[[Path], Path]]] = []
@@ -79,12 +80,12 @@ def _sim_figures(
     specs.append((f"{sim}_trajectory_3d.png",
                   "3-D trajectories of the UAV and obstacles, spheres at the closest approaches, "
                   "lettered events (altitude −z up).", fig_no["traj"],
-                  partial(F.render_trajectory_3d, traj,
+                  partial(V.render_trajectory_3d, traj,
                           f"{title}: trajectories (NED; plotted altitude = −z)")))
     specs.append((f"{sim}_trajectory_views.png",
                   "Top view (x-y) and side view (x-altitude) of the same trajectories, with r "
                   "and r + margin circles.", fig_no["traj"],
-                  partial(F.render_trajectory_views, traj, f"{title}: top and side views")))
+                  partial(V.render_trajectory_views, traj, f"{title}: top and side views")))
     avoid = S.avoid_intervals(pr)
     tilt = scenarios[primary].params.control.max_tilt_deg
     att = {k: S.attitude_series(v) for k, v in group.items()}
@@ -139,7 +140,7 @@ def _sim_figures(
                       "Bounding-tube candidates at the first avoidance decision: pruned, kept, "
                       "chosen; predicted obstacle path; UAV and velocity.",
                       "Fig. 14" if one else "Fig. 23",
-                      partial(F.render_construction, c1,
+                      partial(V.render_construction, c1,
                               f"{title}: bounding tube at the first avoidance decision, "
                               f"t = {c1['t']:.2f} s", paper_point=paper_ap.get(primary))))
     if not one:
@@ -149,7 +150,7 @@ def _sim_figures(
             specs.append(("sim2_tube_all_tracks.png",
                           "Bounding tubes at the first avoidance decision with estimates of all "
                           "three obstacles.", "Fig. 24",
-                          partial(F.render_construction, c3,
+                          partial(V.render_construction, c3,
                                   f"{title}: bounding tubes at the first avoidance decision "
                                   f"using all tracks, t = {c3['t']:.2f} s")))
     if cone in runs and runs[cone].dec_avoid.any():
@@ -159,7 +160,7 @@ def _sim_figures(
         specs.append((f"{sim}_cone_candidates.png",
                       "Baseline (collision cone) candidates at its first avoidance decision: "
                       "pruned by short-term motion, kept, chosen.", "Fig. 15",
-                      partial(F.render_construction, cc,
+                      partial(V.render_construction, cc,
                               f"{title}: baseline collision-cone candidates at its first "
                               f"avoidance decision, t = {cc['t']:.2f} s",
                               paper_point=paper_ap.get(cone))))

@@ -1,7 +1,10 @@
 """Figures: the only package that imports matplotlib (lazily, Agg canvas, no pyplot state).
 
 - :mod:`tubeavoid.viz.series`: the data behind each figure (numpy only, testable).
-- :mod:`tubeavoid.viz.figures`: the ``render_*`` functions that draw them as PNGs.
+- :mod:`tubeavoid.viz.style`: what every figure shares (resolution, colours, saving).
+- :mod:`tubeavoid.viz.scene`: world-frame pictures (trajectories, views, tube construction).
+- :mod:`tubeavoid.viz.figures`: time histories (attitude, speed, separation, Kalman, clusters).
+- :mod:`tubeavoid.viz.campaign_plots`: a campaign's and a sweep's figures.
 - :mod:`tubeavoid.viz.animation`: an optional GIF of a run.
 
 Nothing is imported here, so that ``import tubeavoid.viz`` stays light.

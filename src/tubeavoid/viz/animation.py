@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from tubeavoid.sim.result import RunResult
-from tubeavoid.viz.figures import DPI, OBSTACLE_COLORS, RUN_COLORS, _mpl
+from tubeavoid.viz.style import DPI, OBSTACLE_COLORS, RUN_COLORS, mpl
 
 __all__ = ["frame_ticks", "animate_run"]
 
@@ -50,7 +50,7 @@ def animate_run(result: RunResult, path: str | Path, title: str, step_s: float =
     -------
     Path
     """
-    _mpl()
+    mpl()
     from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle
