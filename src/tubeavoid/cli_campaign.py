@@ -211,6 +211,32 @@ def _common_options(func: Callable) -> Callable:
     return func
 
 
+CONFIG_OPTIONS: dict[str, str] = {
+    "n": "--n",
+    "seed": "--seed",
+    "classes": "--classes",
+    "speed_mps": "--speed",
+    "radius_m": "--radius",
+    "crossing_time_s": "--crossing-time",
+    "n_obstacles": "--obstacles",
+    "goal_distance_m": "--goal-distance",
+    "duration_s": "--duration",
+    "min_warning_s": "--min-warning",
+    "clear_fraction": "--clear-fraction",
+    "maneuvering_fraction": "--maneuvering-fraction",
+    **FAULT_OPTIONS,
+}
+"""Configuration field -> its option, to name the flag in an error."""
+
+
+def _flag_error(exc: ValueError) -> str:
+    """The message of a configuration error, led by the option it comes from."""
+    text = str(exc)
+    field = text.split(":", 1)[0].strip()
+    flag = CONFIG_OPTIONS.get(field)
+    return f"{flag}: {text}" if flag else text
+
+
 def _config(kw: dict[str, Any]):
     """CampaignConfig from the parsed options."""
     from tubeavoid.campaign.config import CampaignConfig, FaultConfig, GeneratorConfig
@@ -241,7 +267,7 @@ def _config(kw: dict[str, Any]):
             generator=generator, faults=faults,
         )
     except ValueError as exc:
-        raise UserError(str(exc)) from None
+        raise UserError(_flag_error(exc)) from None
 
 
 def _run_one(config, out: Path, kw: dict[str, Any], label: str) -> dict[str, Any]:

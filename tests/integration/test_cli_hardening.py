@@ -125,6 +125,26 @@ def test_fault_flags_have_the_parameters_bounds(tmp_path, capsys, flag, value, f
     assert not (tmp_path / "c").exists()
 
 
+@pytest.mark.parametrize(
+    ("flag", "value", "field"),
+    [("--goal-distance", "30,1e9", "goal_distance_m"), ("--duration", "1e9", "duration_s"),
+     ("--duration", "nan", "duration_s"), ("--speed", "1,1e6", "speed_mps"),
+     ("--radius", "1,1e308", "radius_m"), ("--obstacles", "2,1000", "n_obstacles"),
+     ("--n", "1000000", "n")],
+)
+def test_generator_flags_are_bounded_before_any_work(tmp_path, capsys, flag, value, field):
+    from tubeavoid.campaign.config import LIMITS, MAX_ENCOUNTERS
+
+    rc, _, err = _main(capsys, *COMMANDS["campaign"], flag, value, "--out", str(tmp_path / "c"))
+    assert rc == 2
+    line = _one_error_line(err)
+    assert line.startswith(f"tubeavoid: error: {flag}: {field}: ")
+    top = MAX_ENCOUNTERS if field == "n" else LIMITS.get(field, (None, ""))[0]
+    if top is not None and value != "nan":
+        assert f"at most {top:g}" in line
+    assert not (tmp_path / "c").exists()
+
+
 def test_fault_flags_take_values_at_the_bound(tmp_path, capsys):
     rc, _, err = _main(capsys, *COMMANDS["campaign"], "--n", "1", "--algorithms", "none",
                        "--latency", "10", "--out", str(tmp_path / "c"))

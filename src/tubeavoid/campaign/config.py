@@ -26,6 +26,22 @@ class CampaignError(Exception):
     """A campaign folder or argument problem (the message is one line)."""
 
 
+MAX_ENCOUNTERS = 100_000
+"""Largest campaign, encounters: all are generated and held in memory at the start (a few kB
+each) and the campaign folder holds one scenario file per encounter."""
+
+LIMITS: dict[str, tuple[float, str]] = {
+    "goal_distance_m": (1000.0, "an encounter is local to the 20 m sensor, and the design "
+                        "checks sample the straight flight every 0.05 s for each draw"),
+    "duration_s": (600.0, "ten minutes of flight: the farthest goal (1 km at 3.4 m/s, about "
+                   "300 s) with a detour; a run's logs grow with it"),
+    "speed_mps": (50.0, "above any obstacle a 20 m sensor could warn of in time"),
+    "radius_m": (50.0, "spheres this large no longer pass a 20 m sensor as obstacles"),
+    "n_obstacles": (50, "each draw is checked against every earlier obstacle of the encounter"),
+}
+"""Generator field -> (largest value, reason): a campaign asks for nothing absurd."""
+
+
 def _range(value: Any, name: str, low: float = 0.0, integer: bool = False) -> tuple:
     try:
         lo, hi = (float(v) for v in value)
@@ -33,11 +49,18 @@ def _range(value: Any, name: str, low: float = 0.0, integer: bool = False) -> tu
         raise ValueError(f"{name}: must be a pair (low, high)") from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo < low or hi < lo:
         raise ValueError(f"{name}: need {low} <= low <= high, got ({lo}, {hi})")
+    _limit(name, hi)
     if integer:
         if lo != int(lo) or hi != int(hi):
             raise ValueError(f"{name}: must be integers, got ({lo}, {hi})")
         return (int(lo), int(hi))
     return (lo, hi)
+
+
+def _limit(name: str, value: float) -> None:
+    if name in LIMITS and value > LIMITS[name][0]:
+        top, why = LIMITS[name]
+        raise ValueError(f"{name}: at most {top:g} ({why}), got {value:g}")
 
 
 def _fraction(value: float, name: str) -> float:
@@ -151,6 +174,7 @@ class GeneratorConfig:
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{name}: must be a finite number >= 0, got {value}")
             object.__setattr__(self, name, value)
+        _limit("duration_s", self.duration_s)
         if self.duration_s <= 0.0 or self.straight_accel_mps2 <= 0.0:
             raise ValueError("duration_s and straight_accel_mps2 must be positive")
         if self.speed_mps[1] <= 0.0:
@@ -300,6 +324,9 @@ class CampaignConfig:
         object.__setattr__(self, "algorithms", algorithms)
         if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
             raise ValueError(f"n: must be an integer >= 1, got {self.n!r}")
+        if self.n > MAX_ENCOUNTERS:
+            raise ValueError(f"n: at most {MAX_ENCOUNTERS} encounters (all are generated and "
+                             f"kept in memory at the start), got {self.n}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed: must be an integer >= 0, got {self.seed!r}")
 
