@@ -12,15 +12,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from tubeavoid.campaign.generator import (
-    CLASSES,
-    FaultConfig,
-    GeneratorConfig,
-    generate_encounter,
-    generate_encounters,
-    straight_arrival_time,
-    straight_flight,
-)
+from tubeavoid.campaign.config import CLASSES, FaultConfig, GeneratorConfig
+from tubeavoid.campaign.generator import generate_encounter, generate_encounters
+from tubeavoid.campaign.kinematics import straight_arrival_time, straight_flight
 from tubeavoid.params import ControllerParams
 from tubeavoid.scenario import load_scenario, scenario_from_dict
 
@@ -28,11 +22,11 @@ RANGE_M = 20.0
 BODY_M = 0.4
 MARGIN_M = 2.0
 DT = 0.01
+
 # The generator's kinematic straight flight: the vehicle's cruise and the
 # config's acceleration and start delay.
 KIN = (ControllerParams().cruise_speed_mps, GeneratorConfig().straight_accel_mps2,
        GeneratorConfig().straight_lag_s)  # fmt: skip
-
 
 def _straight(scen):
     d = float(np.linalg.norm(scen.goal))

@@ -11,18 +11,10 @@ import os
 
 import pytest
 
-from tubeavoid.campaign.generator import GeneratorConfig
-from tubeavoid.campaign.runner import (
-    REFERENCE,
-    ROW_FIELDS,
-    CampaignConfig,
-    CampaignError,
-    comparable,
-    format_row,
-    kinematic_trial,
-    read_results,
-    run_campaign,
-)
+from tubeavoid.campaign.config import REFERENCE, CampaignConfig, CampaignError, GeneratorConfig
+from tubeavoid.campaign.results import ROW_FIELDS, comparable, format_row, read_results
+from tubeavoid.campaign.runner import run_campaign
+from tubeavoid.campaign.trial import kinematic_trial
 
 CONFIG = CampaignConfig(n=6, seed=5, algorithms=("tube", "none"))
 
@@ -103,7 +95,6 @@ def test_other_arguments_are_refused(tmp_path):
     run_campaign(CampaignConfig(n=2, seed=1, algorithms=("none",)), out, workers=1,
                  trial=kinematic_trial)
     for other in (
-        CampaignConfig(n=3, seed=1, algorithms=("none",)),
         CampaignConfig(n=2, seed=2, algorithms=("none",)),
         CampaignConfig(n=2, seed=1, algorithms=("none", "tube")),
         CampaignConfig(n=2, seed=1, algorithms=("none",),

@@ -12,7 +12,12 @@ Pure functions of the current UAV state, the goal and the obstacle estimates
 function here: the simulator simply flies to the goal.
 """
 
-from tubeavoid.guidance.cone import cone_aiming_point, short_term_clearance, tangent_circle
+from tubeavoid.guidance.cone import (
+    cone_aiming_point,
+    cone_candidate_clearance,
+    short_term_clearance,
+    tangent_circle,
+)
 from tubeavoid.guidance.orca import orca_aiming_point
 from tubeavoid.guidance.prediction import (
     first_collision_times,
@@ -46,4 +51,5 @@ __all__ = [
     "tangent_circle",
     "path_clearances",
     "short_term_clearance",
+    "cone_candidate_clearance",
 ]

@@ -17,9 +17,9 @@ import numpy as np
 from tubeavoid.guidance import cone as _cone
 from tubeavoid.guidance import (
     cone_aiming_point,
+    cone_candidate_clearance,
     path_clearances,
     predict_obstacle_position,
-    short_term_clearance,
     tube_aiming_point,
 )
 from tubeavoid.params import ConeParams, TubeParams
@@ -483,9 +483,9 @@ def construction_series(
         clear = path_clearances(r, cand, P, V, A, R, params.speed_mps, params.detect_step)
         passed = clear > 0.0
     else:
-        clear = short_term_clearance(cand, P, V, A, R, params.detect_step,
-                                     params.prune_horizon_s)
-        # the cone keeps points on (not inside) a predicted sphere, within its rounding tolerance
+        # the clearance the cone's pruning saw (over (t1, t1 + h] on the sphere at t1);
+        # it keeps points on (not inside) a predicted sphere, within its rounding tolerance
+        clear = cone_candidate_clearance(r, est, dec, params)
         passed = clear >= -getattr(_cone, "COVER_TOLERANCE_M", 0.0)
     t1 = np.full(n, np.nan)
     for j, tj in zip(dec.threat_indices, dec.t1, strict=True):
