@@ -46,6 +46,85 @@ _POS = (0.0, math.inf, False)
 _NONNEG = (0.0, math.inf, True)
 _PROB = (0.0, 1.0, True)
 
+# Upper (and a few lower) limits of the vehicle, controller, sensor, tracking
+# and fault parameters. Each keeps a value inside what a multirotor scenario
+# means; together they keep every simulated quantity finite and every scan's
+# memory bounded (issue 11). A value exactly at a limit is accepted.
+MAX_MASS_KG = 1000.0
+"""Heaviest vehicle, kg: the largest cargo multirotors weigh a few hundred kg."""
+MIN_MASS_KG = 0.01
+"""Lightest vehicle, kg: the smallest flying micro quadrotors weigh about 25 g;
+below 10 g the inverse mass makes thrust accelerations meaningless."""
+MAX_ARM_LENGTH_M = 10.0
+"""Longest rotor arm, m (a 20 m frame; the largest multirotors span under 10 m)."""
+INERTIA_RANGE_KGM2 = (1e-6, 1e4)
+"""Principal moments, kg m^2: a 27 g micro quadrotor has about 1.4e-5; 1e4
+exceeds any multirotor. The lower limit bounds the angular accelerations."""
+MAX_THRUST_COEFF = 1e-1
+"""Largest rotor thrust coefficient, N/(rad/s)^2: a 2 m propeller is about
+1e-2 (this vehicle's 10-inch one 1e-5)."""
+MAX_DRAG_TORQUE_COEFF = 1e-2
+"""Largest rotor drag-torque coefficient, N m/(rad/s)^2 (k_Q/k_T of 0.1 m at
+MAX_THRUST_COEFF)."""
+MAX_ROTOR_SPEED_RADPS = 1e4
+"""Fastest rotor, rad/s: 95,000 rpm; micro motors reach about 50,000 rpm."""
+MOTOR_TIME_CONSTANT_RANGE_S = (1e-3, 1.0)
+"""Motor lag, s: brushless motors respond in a few to about 100 ms; at 1 ms
+the lag is still resolved by RK4 at the default 5 ms step (dt/tau = 5 is
+not: see scenario.py's joint step checks)."""
+MAX_LINEAR_DRAG_NSPM = 100.0
+"""Largest translational drag, N/(m/s): 100 N at 1 m/s, far above any airframe."""
+MAX_ANGULAR_DRAG_NMSPRAD = 10.0
+"""Largest rotational damping, N m/(rad/s)."""
+MAX_BODY_RADIUS_M = 10.0
+"""Largest vehicle enclosing sphere, m (with MAX_ARM_LENGTH_M)."""
+MAX_SPEED_MPS = 50.0
+"""Fastest speed a vehicle is commanded to or an obstacle moves at, m/s:
+racing multirotors reach 40-50 m/s and birds under 30 m/s; at 100 m/s
+closing speed the 20 m sensor gives 0.2 s of warning, less than any
+reactive avoidance can use. Also bounds ``ControllerParams.cruise_speed_mps``."""
+MAX_ACCEL_MPS2 = 50.0
+"""Largest acceleration, m/s^2 (about 5 g): multirotors reach 2-4 g of thrust."""
+MAX_GAIN = 1e4
+"""Largest controller gain (1/s or 1/s^2): the default attitude gain is 100;
+gains that large are only stable with small steps, which scenario.py checks."""
+MAX_LIDAR_RANGE_M = 500.0
+"""Longest sensor range, m: long-range automotive LiDARs reach 200-300 m."""
+MAX_LIDAR_RATE_HZ = 1000.0
+"""Fastest scan rate, Hz: spinning LiDARs scan at 5-20 Hz, flash LiDARs up to a
+few hundred."""
+MIN_LIDAR_RESOLUTION_DEG = 0.1
+"""Finest ray step, degrees: the finest real spinning LiDARs step about 0.1
+deg in azimuth (Velodyne HDL-64E 0.08, Ouster OS1 0.18). It caps the grid at
+3600 x 1801 = 6.5 M rays per scan; measured: a 100 m sphere 1 m from the
+sensor returns 1.16 M points in 0.6 s at 170 MB peak RSS (0.5 deg: 46 k
+points). Issue 11: 0.001 deg climbed to 13 GB."""
+MAX_RANGE_NOISE_STD_M = 10.0
+"""Largest range noise standard deviation, m (real sensors: about 0.03 m)."""
+MAX_TRACK_DISTANCE_M = 1000.0
+"""Largest tracking distance or length parameter, m (cutoff, margin, gate,
+fit limits): twice the longest sensor range."""
+MAX_TRACK_TIME_S = 600.0
+"""Longest tracking time parameter, s: the longest scenario (scenario.py's
+MAX_DURATION_S)."""
+MAX_KALMAN_STD = 1e3
+"""Largest Kalman prior standard deviation or spectral density (SI)."""
+MAX_POINT_COUNT = 1_000_000
+"""Largest point-count threshold: no scan at MIN_LIDAR_RESOLUTION_DEG holds
+more than 6.5 M rays, and thresholds of a million points select nothing."""
+MAX_TRAJECTORY_SAMPLES = 1000
+"""Most samples of a track's predicted path between scans (default 6): the
+association cost grows with them."""
+MAX_LATENCY_S = 1.0
+"""Oldest scan delivered to tracking, s: 20 scans at 20 Hz. Scans are queued
+for that long (memory), and a scan 1 s old is already 50 m stale at
+MAX_SPEED_MPS. Was 10 s."""
+MAX_CLUTTER_POINTS = 10_000
+"""Most spurious points per scan: four times the returns of a 3 m sphere at
+5 m, 200,000 points per second at 20 Hz, all clustered by single linkage
+every scan. Real clutter (dust, rain) gives tens to hundreds. Was 1e6, which
+makes each scan's clustering the whole cost of the run."""
+
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -93,11 +172,17 @@ class VehicleParams:
 
     def __post_init__(self) -> None:
         _check_ranges(self, {
-            "mass_kg": _POS, "arm_length_m": _POS, "inertia_kgm2": _POS,
-            "thrust_coeff": _POS, "drag_torque_coeff": _NONNEG,
-            "rotor_speed_min_radps": _NONNEG, "rotor_speed_max_radps": _POS,
-            "motor_time_constant_s": _POS, "linear_drag_coeff_nspm": _NONNEG,
-            "angular_drag_coeff_nmsprad": _NONNEG, "body_radius_m": _POS,
+            "mass_kg": (MIN_MASS_KG, MAX_MASS_KG, True),
+            "arm_length_m": (0.0, MAX_ARM_LENGTH_M, False),
+            "inertia_kgm2": (*INERTIA_RANGE_KGM2, True),
+            "thrust_coeff": (0.0, MAX_THRUST_COEFF, False),
+            "drag_torque_coeff": (0.0, MAX_DRAG_TORQUE_COEFF, True),
+            "rotor_speed_min_radps": (0.0, MAX_ROTOR_SPEED_RADPS, True),
+            "rotor_speed_max_radps": (0.0, MAX_ROTOR_SPEED_RADPS, False),
+            "motor_time_constant_s": (*MOTOR_TIME_CONSTANT_RANGE_S, True),
+            "linear_drag_coeff_nspm": (0.0, MAX_LINEAR_DRAG_NSPM, True),
+            "angular_drag_coeff_nmsprad": (0.0, MAX_ANGULAR_DRAG_NMSPRAD, True),
+            "body_radius_m": (0.0, MAX_BODY_RADIUS_M, False),
         })
         if self.rotor_speed_min_radps >= self.rotor_speed_max_radps:
             raise ValueError(
@@ -148,9 +233,13 @@ class ControllerParams:
 
     def __post_init__(self) -> None:
         _check_ranges(self, {
-            "cruise_speed_mps": _POS, "position_gain_per_s": _POS, "velocity_gain_per_s": _POS,
-            "max_tilt_deg": (0.0, 60.0, False), "max_vertical_accel_mps2": _POS,
-            "attitude_gain_per_s2": _POS, "rate_gain_per_s": _POS,
+            "cruise_speed_mps": (0.0, MAX_SPEED_MPS, False),
+            "position_gain_per_s": (0.0, MAX_GAIN, False),
+            "velocity_gain_per_s": (0.0, MAX_GAIN, False),
+            "max_tilt_deg": (0.0, 60.0, False),
+            "max_vertical_accel_mps2": (0.0, MAX_ACCEL_MPS2, False),
+            "attitude_gain_per_s2": (0.0, MAX_GAIN, False),
+            "rate_gain_per_s": (0.0, MAX_GAIN, False),
             "yaw_deg": (-360.0, 360.0, True),
         })
 
@@ -202,10 +291,12 @@ class LidarParams:
 
     def __post_init__(self) -> None:
         _check_ranges(self, {
-            "range_m": _POS, "rate_hz": _POS,
-            "azimuth_resolution_deg": (0.0, 45.0, False),
-            "elevation_resolution_deg": (0.0, 45.0, False),
-            "range_noise_std_m": _NONNEG, "dropout_prob": (0.0, 1.0, True),
+            "range_m": (0.0, MAX_LIDAR_RANGE_M, False),
+            "rate_hz": (0.0, MAX_LIDAR_RATE_HZ, False),
+            "azimuth_resolution_deg": (MIN_LIDAR_RESOLUTION_DEG, 45.0, True),
+            "elevation_resolution_deg": (MIN_LIDAR_RESOLUTION_DEG, 45.0, True),
+            "range_noise_std_m": (0.0, MAX_RANGE_NOISE_STD_M, True),
+            "dropout_prob": (0.0, 1.0, True),
             "max_incidence_deg": (0.0, 90.0, False),
         })
 
@@ -279,15 +370,22 @@ class TrackingParams:
 
     def __post_init__(self) -> None:
         _check_ranges(self, {
-            "cluster_cutoff_m": _POS, "safety_margin_m": _NONNEG,
-            "convergence_time_s": _NONNEG, "process_noise_jerk": _POS,
-            "measurement_noise_std_m": _POS, "min_cluster_points": (1, math.inf, True),
-            "sphere_fit_min_points": (4, math.inf, True),
-            "sphere_fit_max_center_std_m": _POS, "sphere_fit_max_rms_m": _POS,
-            "sphere_fit_max_radius_m": _POS, "initial_velocity_std_mps": _POS,
-            "initial_accel_std_mps2": _POS, "association_gate_m": _POS,
-            "trajectory_samples": (2, math.inf, True), "max_coast_s": _NONNEG,
-            "fragment_surface_tol_m": _NONNEG,
+            "cluster_cutoff_m": (0.0, MAX_TRACK_DISTANCE_M, False),
+            "safety_margin_m": (0.0, MAX_TRACK_DISTANCE_M, True),
+            "convergence_time_s": (0.0, MAX_TRACK_TIME_S, True),
+            "process_noise_jerk": (0.0, MAX_KALMAN_STD, False),
+            "measurement_noise_std_m": (0.0, MAX_KALMAN_STD, False),
+            "min_cluster_points": (1, MAX_POINT_COUNT, True),
+            "sphere_fit_min_points": (4, MAX_POINT_COUNT, True),
+            "sphere_fit_max_center_std_m": (0.0, MAX_TRACK_DISTANCE_M, False),
+            "sphere_fit_max_rms_m": (0.0, MAX_TRACK_DISTANCE_M, False),
+            "sphere_fit_max_radius_m": (0.0, MAX_TRACK_DISTANCE_M, False),
+            "initial_velocity_std_mps": (0.0, MAX_KALMAN_STD, False),
+            "initial_accel_std_mps2": (0.0, MAX_KALMAN_STD, False),
+            "association_gate_m": (0.0, MAX_TRACK_DISTANCE_M, False),
+            "trajectory_samples": (2, MAX_TRAJECTORY_SAMPLES, True),
+            "max_coast_s": (0.0, MAX_TRACK_TIME_S, True),
+            "fragment_surface_tol_m": (0.0, MAX_TRACK_DISTANCE_M, True),
         })
         if self.center_estimator not in ("fit", "centroid"):
             raise ValueError(
@@ -414,8 +512,8 @@ class FaultParams:
 
     def __post_init__(self) -> None:
         _check_ranges(self, {
-            "scan_dropout_prob": (0.0, 1.0, True), "latency_s": (0.0, 10.0, True),
-            "clutter_points": (0, 1_000_000, True),
+            "scan_dropout_prob": (0.0, 1.0, True), "latency_s": (0.0, MAX_LATENCY_S, True),
+            "clutter_points": (0, MAX_CLUTTER_POINTS, True),
         })
 
 

@@ -19,15 +19,22 @@ and optionally overrides any parameter of :mod:`tubeavoid.params`::
     [sensor]                         # optional: any LidarParams field
     range_noise_std_m = 0.02
 
-Every error names the offending key (``obstacles[0].radius: must be positive``).
+Every error names the offending key (``obstacles[0].radius: must be positive``);
+an unknown key's error suggests the closest valid one. Inputs beyond the
+documented limits below are rejected at load time with the key and the limit,
+so that an accepted scenario runs in bounded memory and time with finite
+arithmetic (issue 11). A value exactly at a limit is accepted. The parameter
+tables' limits are in :mod:`tubeavoid.params` (``MAX_*`` constants).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
 import math
 import re
+import reprlib
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -37,6 +44,8 @@ from typing import Any
 import numpy as np
 
 from tubeavoid.params import (
+    MAX_ACCEL_MPS2,
+    MAX_SPEED_MPS,
     AllParams,
     ConeParams,
     ControllerParams,
@@ -61,11 +70,70 @@ PARAM_TABLES: dict[str, type] = {
 }
 """Scenario table name -> parameter dataclass it overrides."""
 
+MAX_DURATION_S = 600.0
+"""Longest simulated time, s: a reactive encounter lasts seconds to minutes
+(the paper's runs last about 10 s, the campaign's 25 s); logs and wall time
+grow with it (about 4 s of wall time per simulated second, issue 11)."""
+MAX_CONTROL_TICKS = 1_200_000
+"""Most control steps in one run: ``MAX_DURATION_S`` at a tenth of the
+default 5 ms step. Bounds ``duration_s / sim.dt_s`` (per-tick logs)."""
+MAX_OBSTACLES = 1000
+"""Most obstacles in one scenario: the paper has 1 to 3, the campaign up to a
+few; every one is checked against the vehicle every tick."""
+MAX_MANEUVERS = 100
+"""Most acceleration changes of one obstacle: one every 6 s over
+``MAX_DURATION_S``."""
+MAX_POSITION_M = 10_000.0
+"""Largest start, goal or obstacle coordinate, m (each of north, east, down):
+a 20 km box, far beyond a 20 m sensor's encounter."""
+MAX_GOAL_DISTANCE_M = 1000.0
+"""Farthest goal from the start, m: 1 km is about 5 min at the 3.4 m/s
+cruise speed, within ``MAX_DURATION_S`` (issue 11: 1e9 m allocated 43.8 GiB)."""
+MAX_OBSTACLE_SPEED_MPS = MAX_SPEED_MPS
+"""Fastest initial obstacle speed, m/s (see ``tubeavoid.params.MAX_SPEED_MPS``)."""
+MAX_OBSTACLE_ACCEL_MPS2 = MAX_ACCEL_MPS2
+"""Largest obstacle acceleration (initial and every maneuver), m/s^2: about
+5 g (``tubeavoid.params.MAX_ACCEL_MPS2``)."""
+MAX_OBSTACLE_RADIUS_M = 100.0
+"""Largest obstacle sphere, m: twice the half-span of the largest aircraft
+(an 80 m wingspan). A sphere is the obstacle model of the paper; ground and
+buildings larger than this need their own shape rather than a bigger sphere."""
+MAX_STEP_RATE = 1.0
+"""Largest product of ``sim.dt_s`` with any rate of the vehicle and its
+controller (1/motor lag, drag/mass, damping/inertia, the velocity, position
+and body-rate gains, the square root of the attitude gain). RK4 on a decay
+rate is stable up to 2.79 and a zero-order-hold loop up to 2; 1 keeps a
+margin, and the defaults give at most 0.25 (motor lag)."""
+MAX_NAME_CHARS = 100
+"""Longest ``name``: it names output files (255-byte limit)."""
+MAX_TEXT_CHARS = 100_000
+"""Longest ``description`` or ``notes``."""
+
 _TOP_KEYS = {"name", "description", "duration_s", "uav", "obstacles", "notes"} | set(PARAM_TABLES)
 _UAV_KEYS = {"position", "goal"}
 _OBSTACLE_KEYS = {"radius", "position", "velocity", "acceleration", "maneuvers"}
 _MANEUVER_KEYS = {"t_s", "acceleration"}
 _NAME_RE = re.compile(r"[A-Za-z0-9_.-]+")
+_PLAIN_KEY_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")
+
+# Names used elsewhere in the project for scenario keys that live in another
+# table: the campaign's fault options call the point dropout
+# ``point_dropout_prob``; in a scenario it is ``[sensor] dropout_prob``.
+_KEY_HINTS = {"point_dropout_prob": "sensor.dropout_prob"}
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict = 2, 4, 4
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 40, 40, 40
+
+
+def _show(value: Any) -> str:
+    """A short, one-line repr of a user value (bounded depth and length)."""
+    return _REPR.repr(value)
+
+
+def _show_key(key: Any) -> str:
+    """A key as written in messages: plain names as they are, others quoted."""
+    return key if isinstance(key, str) and _PLAIN_KEY_RE.fullmatch(key) else _show(key)
 
 
 class ScenarioError(ValueError):
@@ -120,10 +188,26 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         Unknown name, unreadable file, TOML syntax error or invalid content.
     """
     text, source = _read_source(str(name_or_path))
+    return scenario_from_toml(text, source=source)
+
+
+def scenario_from_toml(text: str, source: str = "<text>") -> Scenario:
+    """Parse TOML text and build a :class:`Scenario` (see :func:`scenario_from_dict`).
+
+    Raises
+    ------
+    ScenarioError
+        TOML syntax error, nesting too deep for the parser, or invalid content.
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: TOML syntax error: {exc}") from None
+    except RecursionError:
+        # tomllib parses nested arrays and inline tables recursively (~300 levels)
+        raise ScenarioError(
+            f"{source}: TOML syntax error: arrays or inline tables nested too deeply"
+        ) from None
     return scenario_from_dict(data, source=source)
 
 
@@ -158,19 +242,28 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         raise ScenarioError("scenario must be a table")
     _check_keys(data, _TOP_KEYS, "")
     name = _string(data, "name", "", required=True)
-    if not _NAME_RE.fullmatch(name):
+    if len(name) > MAX_NAME_CHARS or not _NAME_RE.fullmatch(name):
         raise ScenarioError(
-            f"name: must be letters, digits, '.', '_' or '-' (it names output files), got {name!r}"
+            f"name: must be 1 to {MAX_NAME_CHARS} letters, digits, '.', '_' or '-' "
+            f"(it names output files), got {_show(name)}"
         )
     duration = _positive(_number(data, "duration_s", ""), "duration_s")
+    _at_most(duration, MAX_DURATION_S, "duration_s", "s",
+             "a reactive encounter lasts seconds to minutes")
     uav = _table(data, "uav", "", required=True)
     _check_keys(uav, _UAV_KEYS, "uav.")
-    position = _vector(uav, "position", "uav.", required=True)
-    goal = _vector(uav, "goal", "uav.", required=True)
+    position = _vector(uav, "position", "uav.", required=True, limit=MAX_POSITION_M)
+    goal = _vector(uav, "goal", "uav.", required=True, limit=MAX_POSITION_M)
+    _norm_at_most(goal - position, MAX_GOAL_DISTANCE_M, "uav.goal", "m",
+                  "about 5 min at cruise speed", "distance from uav.position")
 
     raw_obstacles = data.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
         raise ScenarioError("obstacles: must be an array of tables ([[obstacles]])")
+    if len(raw_obstacles) > MAX_OBSTACLES:
+        raise ScenarioError(
+            f"obstacles: {len(raw_obstacles)} obstacles, above the limit of {MAX_OBSTACLES}"
+        )
     obstacles = tuple(_obstacle(o, f"obstacles[{i}].") for i, o in enumerate(raw_obstacles))
 
     groups: dict[str, Any] = {}
@@ -188,6 +281,12 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         params = AllParams(**groups)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
+    _check_steps(duration, params)
+    description = _string(data, "description", "", required=False)
+    notes = _string(data, "notes", "", required=False)
+    for key, text in (("description", description), ("notes", notes)):
+        if len(text) > MAX_TEXT_CHARS:
+            raise ScenarioError(f"{key}: longer than the limit of {MAX_TEXT_CHARS} characters")
     return Scenario(
         name=name,
         duration_s=duration,
@@ -195,10 +294,38 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         goal=goal,
         obstacles=obstacles,
         params=params,
-        description=_string(data, "description", "", required=False),
-        notes=_string(data, "notes", "", required=False),
+        description=description,
+        notes=notes,
         source=source,
     )
+
+
+def _check_steps(duration: float, params: AllParams) -> None:
+    """Joint limits of the step size: tick count and stiffness (MAX_STEP_RATE)."""
+    dt = params.sim.dt_s
+    ticks = duration / dt
+    if ticks > MAX_CONTROL_TICKS:
+        raise ScenarioError(
+            f"duration_s: {duration:g} s at sim.dt_s = {dt:g} s is {ticks:.3g} control steps, "
+            f"above the limit of {MAX_CONTROL_TICKS:,}"
+        )
+    veh, ctrl = params.vehicle, params.control
+    rates = {
+        "vehicle.motor_time_constant_s": 1.0 / veh.motor_time_constant_s,
+        "vehicle.linear_drag_coeff_nspm": veh.linear_drag_coeff_nspm / veh.mass_kg,
+        "vehicle.angular_drag_coeff_nmsprad": veh.angular_drag_coeff_nmsprad
+        / min(veh.inertia_kgm2),
+        "control.position_gain_per_s": ctrl.position_gain_per_s,
+        "control.velocity_gain_per_s": ctrl.velocity_gain_per_s,
+        "control.rate_gain_per_s": max(ctrl.rate_gain_per_s),
+        "control.attitude_gain_per_s2": math.sqrt(max(ctrl.attitude_gain_per_s2)),
+    }
+    for key, rate in rates.items():
+        if rate * dt > MAX_STEP_RATE:
+            raise ScenarioError(
+                f"{key}: its rate {rate:.4g} 1/s times sim.dt_s = {dt:g} s is {rate * dt:.3g}, "
+                f"above the stable limit of {MAX_STEP_RATE:g}; lower it or sim.dt_s"
+            )
 
 
 def override_params(default: Any, table: dict[str, Any], prefix: str = "") -> Any:
@@ -213,17 +340,20 @@ def override_params(default: Any, table: dict[str, Any], prefix: str = "") -> An
         Unknown field, wrong type or length, non-finite number.
     """
     fields = {f.name: f for f in dataclasses.fields(default)}
-    _check_keys(table, set(fields), prefix)
+    _check_keys(table, set(fields), prefix, param_table=True)
     values: dict[str, Any] = {}
     for key, value in table.items():
         current = getattr(default, key)
         where = prefix + key
         if isinstance(current, bool):
             if not isinstance(value, bool):
-                raise ScenarioError(f"{where}: must be true or false, got {value!r}")
+                raise ScenarioError(f"{where}: must be true or false, got {_show(value)}")
         elif isinstance(current, int):
             if isinstance(value, bool) or not isinstance(value, int):
-                raise ScenarioError(f"{where}: must be an integer, got {value!r}")
+                raise ScenarioError(f"{where}: must be an integer, got {_show(value)}")
+            if abs(value) > 2**53:
+                # beyond float precision (the range check compares as floats)
+                raise ScenarioError(f"{where}: must be at most 2**53 in size, got {_show(value)}")
         elif isinstance(current, float):
             value = _as_float(value, where)
         elif isinstance(current, tuple):
@@ -232,11 +362,11 @@ def override_params(default: Any, table: dict[str, Any], prefix: str = "") -> An
             value = tuple(_as_float(v, f"{where}[{i}]") for i, v in enumerate(value))
         elif isinstance(current, str):
             if not isinstance(value, str):
-                raise ScenarioError(f"{where}: must be a string, got {value!r}")
+                raise ScenarioError(f"{where}: must be a string, got {_show(value)}")
         values[key] = value
     try:
         return dataclasses.replace(default, **values)
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, OverflowError) as exc:
         raise ScenarioError(_name_field(str(exc), type(default).__name__, prefix)) from None
 
 
@@ -254,12 +384,20 @@ def _obstacle(raw: Any, prefix: str) -> ObstacleMotion:
         raise ScenarioError(f"{prefix.rstrip('.')}: must be a table")
     _check_keys(raw, _OBSTACLE_KEYS, prefix)
     radius = _positive(_number(raw, "radius", prefix), prefix + "radius")
-    position = _vector(raw, "position", prefix, required=True)
+    _at_most(radius, MAX_OBSTACLE_RADIUS_M, prefix + "radius", "m",
+             "an obstacle is a sphere around an aircraft, bird or balloon")
+    position = _vector(raw, "position", prefix, required=True, limit=MAX_POSITION_M)
     velocity = _vector(raw, "velocity", prefix, required=False)
-    acceleration = _vector(raw, "acceleration", prefix, required=False)
+    _norm_at_most(velocity, MAX_OBSTACLE_SPEED_MPS, prefix + "velocity", "m/s",
+                  "racing multirotors and birds", "speed")
+    acceleration = _acceleration(raw, prefix)
     raw_man = raw.get("maneuvers", [])
     if not isinstance(raw_man, list):
         raise ScenarioError(f"{prefix}maneuvers: must be an array of tables")
+    if len(raw_man) > MAX_MANEUVERS:
+        raise ScenarioError(
+            f"{prefix}maneuvers: {len(raw_man)} maneuvers, above the limit of {MAX_MANEUVERS}"
+        )
     maneuvers = []
     last = 0.0
     for j, m in enumerate(raw_man):
@@ -270,10 +408,11 @@ def _obstacle(raw: Any, prefix: str) -> ObstacleMotion:
         t_s = _number(m, "t_s", mp)
         if t_s < 0.0:
             raise ScenarioError(f"{mp}t_s: must be >= 0, got {t_s!r}")
+        _at_most(t_s, MAX_DURATION_S, mp + "t_s", "s", "the longest scenario")
         if t_s <= last and j > 0:
             raise ScenarioError(f"{mp}t_s: maneuver times must increase")
         last = t_s
-        maneuvers.append((t_s, _vector(m, "acceleration", mp, required=True)))
+        maneuvers.append((t_s, _acceleration(m, mp, required=True)))
     return ObstacleMotion(
         radius=radius,
         position=position,
@@ -283,11 +422,47 @@ def _obstacle(raw: Any, prefix: str) -> ObstacleMotion:
     )
 
 
-def _check_keys(table: dict[str, Any], allowed: set[str], prefix: str) -> None:
+def _acceleration(data: dict[str, Any], prefix: str, required: bool = False) -> np.ndarray:
+    acc = _vector(data, "acceleration", prefix, required=required)
+    _norm_at_most(acc, MAX_OBSTACLE_ACCEL_MPS2, prefix + "acceleration", "m/s^2",
+                  "about 5 g", "magnitude")
+    return acc
+
+
+def _at_most(value: float, limit: float, where: str, unit: str, reason: str) -> None:
+    """Raise ScenarioError naming ``where`` and the limit when ``value > limit``."""
+    if value > limit:
+        raise ScenarioError(
+            f"{where}: {value:.6g} {unit} is above the limit of {limit:g} {unit} ({reason})"
+        )
+
+
+def _suggest(key: Any, allowed: set[str], prefix: str, param_table: bool) -> str:
+    """' did you mean ...?' for an unknown key, or ''."""
+    if not isinstance(key, str):
+        return ""
+    if param_table:
+        if key in _KEY_HINTS:
+            return f"; did you mean '{_KEY_HINTS[key]}'?"
+        # a field of another parameter table, e.g. range_noise_std_m under [faults]
+        here = prefix.rstrip(".")
+        for table, cls in PARAM_TABLES.items():
+            if table != here and key in {f.name for f in dataclasses.fields(cls)}:
+                return f"; did you mean '{table}.{key}'?"
+    close = difflib.get_close_matches(key, sorted(allowed), n=1)
+    return f"; did you mean '{prefix}{close[0]}'?" if close else ""
+
+
+def _check_keys(
+    table: dict[str, Any], allowed: set[str], prefix: str, param_table: bool = False
+) -> None:
     for key in table:
         if key not in allowed:
             hint = ", ".join(sorted(allowed))
-            raise ScenarioError(f"{prefix}{key}: unknown key (allowed: {hint})")
+            raise ScenarioError(
+                f"{prefix}{_show_key(key)}: unknown key"
+                f"{_suggest(key, allowed, prefix, param_table)} (allowed: {hint})"
+            )
 
 
 def _table(data: dict[str, Any], key: str, prefix: str, required: bool = False) -> dict:
@@ -308,7 +483,7 @@ def _string(data: dict[str, Any], key: str, prefix: str, required: bool) -> str:
         return ""
     value = data[key]
     if not isinstance(value, str):
-        raise ScenarioError(f"{prefix}{key}: must be a string, got {value!r}")
+        raise ScenarioError(f"{prefix}{key}: must be a string, got {_show(value)}")
     if required and not value.strip():
         raise ScenarioError(f"{prefix}{key}: must not be empty")
     return value
@@ -316,8 +491,11 @@ def _string(data: dict[str, Any], key: str, prefix: str, required: bool) -> str:
 
 def _as_float(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"{where}: must be a number, got {value!r}")
-    value = float(value)
+        raise ScenarioError(f"{where}: must be a number, got {_show(value)}")
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond float range
+        raise ScenarioError(f"{where}: must be finite, got {_show(value)}") from None
     if not math.isfinite(value):
         raise ScenarioError(f"{where}: must be finite, got {value!r}")
     return value
@@ -335,7 +513,9 @@ def _positive(value: float, where: str) -> float:
     return value
 
 
-def _vector(data: dict[str, Any], key: str, prefix: str, required: bool) -> np.ndarray:
+def _vector(
+    data: dict[str, Any], key: str, prefix: str, required: bool, limit: float | None = None
+) -> np.ndarray:
     where = prefix + key
     if key not in data:
         if required:
@@ -344,7 +524,26 @@ def _vector(data: dict[str, Any], key: str, prefix: str, required: bool) -> np.n
     value = data[key]
     if not isinstance(value, list) or len(value) != 3:
         raise ScenarioError(f"{where}: must be a list of 3 numbers [north, east, down]")
-    return np.array([_as_float(v, f"{where}[{i}]") for i, v in enumerate(value)])
+    out = np.array([_as_float(v, f"{where}[{i}]") for i, v in enumerate(value)])
+    if limit is not None:
+        for i, v in enumerate(out):
+            if abs(v) > limit:
+                raise ScenarioError(
+                    f"{where}[{i}]: {v:.6g} m is beyond the limit of +-{limit:g} m"
+                )
+    return out
+
+
+def _norm_at_most(
+    vec: np.ndarray, limit: float, where: str, unit: str, reason: str, what: str
+) -> None:
+    """Raise ScenarioError when ``|vec| > limit``; components are checked first,
+    so that the norm of a huge vector (1e308) is never formed (no overflow)."""
+    if np.max(np.abs(vec)) > limit or float(np.linalg.norm(vec)) > limit:
+        raise ScenarioError(
+            f"{where}: {what} is above the limit of {limit:g} {unit} ({reason}), "
+            f"got {_show(vec.tolist())}"
+        )
 
 
 def scenario_to_toml(scenario: Scenario) -> str:
