@@ -20,7 +20,13 @@ from tubeavoid.guidance import (
     predict_uav_position,
     tube_aiming_point,
 )
-from tubeavoid.guidance.prediction import time_grid
+from tubeavoid.guidance.prediction import (
+    GUIDANCE_INPUT_LIMIT,
+    MAX_DETECT_HORIZON_S,
+    MAX_DETECT_SAMPLES,
+    screen_threats,
+    time_grid,
+)
 
 
 def _obs(p, v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0), radius=2.0):
@@ -203,3 +209,82 @@ def test_bad_obstacle_raises_value_error_naming_field(fn, bad, message):
 def test_invalid_parameters_are_rejected(cls, bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         cls(**bad)
+
+
+@pytest.mark.parametrize("fn", [tube_aiming_point, cone_aiming_point])
+@pytest.mark.parametrize("radius", [1e155, 1e308, GUIDANCE_INPUT_LIMIT * (1 + 1e-12)])
+def test_radius_beyond_the_screen_limit_raises_instead_of_nan(fn, radius):
+    # Issue 11: r_s >= 1e155 overflowed r_s^2 and gave a NaN aiming point.
+    ob = _obs((radius + 20.0, 0.0, 0.0), v=(-1.0, 0.0, 0.0), radius=radius)
+    with pytest.raises(ValueError, match=r"obstacles\[0\]\.(radius|position)"):
+        fn(np.zeros(3), np.array([3.4, 0.0, 0.0]), np.array([1e3, 0.0, 0.0]), [ob])
+    ob = _obs((20.0, 0.0, 0.0), radius=radius)
+    with pytest.raises(ValueError, match=r"obstacles\[0\]\.radius must be at most 1e\+06"):
+        fn(np.zeros(3), np.array([3.4, 0.0, 0.0]), np.array([30.0, 0.0, 0.0]), [ob])
+
+
+@pytest.mark.parametrize("fn", [tube_aiming_point, cone_aiming_point])
+@pytest.mark.parametrize(
+    "where, message",
+    [
+        ("uav_position", "uav_position must have components within"),
+        ("uav_velocity", "uav_velocity must have components within"),
+        ("goal", "goal must have components within"),
+        ("position", r"obstacles\[0\]\.position must have components within"),
+        ("velocity", r"obstacles\[0\]\.velocity must have components within"),
+        ("acceleration", r"obstacles\[0\]\.acceleration must have components within"),
+    ],
+)
+def test_components_beyond_the_screen_limit_raise(fn, where, message):
+    big = np.array([0.0, -2.0 * GUIDANCE_INPUT_LIMIT, 0.0])
+    kw = dict(uav_position=np.zeros(3), uav_velocity=np.zeros(3), goal=np.ones(3))
+    ob = dict(position=np.array([10.0, 0.0, 0.0]), velocity=np.zeros(3),
+              acceleration=np.zeros(3), radius=2.0)
+    (kw if where in kw else ob)[where] = big
+    with pytest.raises(ValueError, match=message):
+        fn(obstacles=[ObstacleEstimate(**ob)], **kw)
+
+
+@pytest.mark.parametrize("fn", [tube_aiming_point, cone_aiming_point])
+@pytest.mark.parametrize("radius", [10.0, 1e3])
+def test_values_at_the_screen_limit_give_finite_results_without_warnings(fn, radius):
+    import warnings
+
+    lim = GUIDANCE_INPUT_LIMIT
+    # Closing at 2e6 m/s from 1e6 m: the spheres meet at t = (1e6 - r_s) / 2e6 s.
+    ob = ObstacleEstimate(np.array([lim, 0.0, 0.0]), np.array([-lim, 0.0, 0.0]),
+                          np.zeros(3), radius)
+    params = TubeParams(v_avg=lim) if fn is tube_aiming_point else ConeParams(v_avg=lim)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow warning would fail the test
+        d = fn(np.zeros(3), np.array([lim, 0.0, 0.0]), np.array([lim, 0.0, 0.0]), [ob], params)
+    assert d.avoid and d.t1[0] == pytest.approx(math.ceil((lim - radius) / 2e6 / 0.05) * 0.05)
+    assert np.all(np.isfinite(d.aiming_point))
+    # lateral offset of the aiming point: r_s on the tube's circle around the path,
+    # r_s sqrt(1 - (r_s/d)^2) on the cone's tangent circle (d = 1e6 m)
+    lateral = math.hypot(d.aiming_point[1], d.aiming_point[2])
+    cone_lateral = radius * math.sqrt(1.0 - (radius / lim) ** 2)
+    expected = radius if fn is tube_aiming_point else cone_lateral
+    assert lateral == pytest.approx(expected, rel=1e-9)
+    # the inside-the-sphere escape at the limit is finite too
+    inside = ObstacleEstimate(np.array([lim, 0.0, 0.0]), np.zeros(3), np.zeros(3), lim)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        e = fn(np.zeros(3), np.zeros(3), np.full(3, lim), [inside], params)
+    assert e.fallback == "escape" and np.all(np.isfinite(e.aiming_point))
+    np.testing.assert_allclose(e.aiming_point, [-1.0, 0.0, 0.0])  # escape_margin 1 m outside
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (dict(detect_step=0.05, detect_horizon=MAX_DETECT_HORIZON_S * 2), "detect_horizon"),
+        (dict(detect_step=1e-5, detect_horizon=20.0), "samples, above the limit"),
+        (dict(detect_step=float("nan"), detect_horizon=20.0), "detect_step"),
+    ],
+)
+def test_screen_rejects_detection_grids_beyond_its_limits(kw, message):
+    ob = _obs((10.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=message):
+        screen_threats(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), [ob], **kw)
+    assert MAX_DETECT_SAMPLES >= 401  # Table 1's grid fits

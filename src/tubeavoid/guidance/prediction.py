@@ -16,6 +16,9 @@ import numpy as np
 from tubeavoid.types import ObstacleEstimate
 
 __all__ = [
+    "GUIDANCE_INPUT_LIMIT",
+    "MAX_DETECT_HORIZON_S",
+    "MAX_DETECT_SAMPLES",
     "as_vector3",
     "stack_obstacles",
     "predict_obstacle_position",
@@ -23,10 +26,33 @@ __all__ = [
     "predict_uav_position",
     "time_grid",
     "first_collision_times",
+    "screen_threats",
 ]
 
+GUIDANCE_INPUT_LIMIT = 1e6
+"""Largest magnitude of any component of a guidance call's positions (m),
+velocities (m/s) and accelerations (m/s^2), and of a radius (m), in the shared
+input screen of the tube and cone methods. Far beyond any UAV encounter (the
+scenario limits are 10 km, 50 m/s, 50 m/s^2 and 100 m), it keeps the
+arithmetic finite: over a horizon of at most ``MAX_DETECT_HORIZON_S`` a
+predicted relative coordinate is at most 1e6 (2 + 2e3 + 5e5) < 1e12 m, so the
+squared distances of eq. (4) stay below 1e25 and the quartic coefficients of
+the flight check of eqs. (12)-(14) (products of at most four such terms,
+divided by powers of v_avg >= 1e-6 m/s) far below the float limit of 1.8e308.
+Without it a radius of 1e155 overflowed r_s^2 to inf and gave a NaN aiming
+point (issue 11). The limit is for finite arithmetic, not for cost: the flight
+check samples every candidate's flight at t_d, so a call whose candidates lie
+1e6 m away at v_avg = 3.4 m/s is slow (measured: a 9.9e5 m sphere 20 m ahead,
+14 s and 560 MB for the tube)."""
+MAX_DETECT_HORIZON_S = 1000.0
+"""Longest collision-test horizon T_d accepted by the screen, s (the paper uses
+20 s; constant-acceleration prediction means nothing over many minutes)."""
+MAX_DETECT_SAMPLES = 100_000
+"""Most samples of the collision test's grid 0:t_d:T_d (Table 1 has 401): the
+test holds one float per sample and obstacle."""
 
-def as_vector3(value: Any, name: str) -> np.ndarray:
+
+def as_vector3(value: Any, name: str, limit: float | None = None) -> np.ndarray:
     """Return ``value`` as a finite float array of shape (3,).
 
     Parameters
@@ -35,6 +61,8 @@ def as_vector3(value: Any, name: str) -> np.ndarray:
         A 3-vector (NED, SI).
     name : str
         Argument name used in the error message.
+    limit : float, optional
+        Largest accepted magnitude of each component (SI); none by default.
 
     Returns
     -------
@@ -54,10 +82,12 @@ def as_vector3(value: Any, name: str) -> np.ndarray:
         raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    if limit is not None and not np.all(np.abs(arr) <= limit):
+        raise ValueError(f"{name} must have components within +-{limit:g}, got {arr.tolist()}")
     return arr
 
 
-def _radius(value: Any, name: str) -> float:
+def _radius(value: Any, name: str, limit: float | None = None) -> float:
     try:
         r = float(value)
     except (TypeError, ValueError):
@@ -66,11 +96,14 @@ def _radius(value: Any, name: str) -> float:
         raise ValueError(f"{name} must be finite, got {r}")
     if r <= 0.0:
         raise ValueError(f"{name} must be positive, got {r}")
+    if limit is not None and r > limit:
+        raise ValueError(f"{name} must be at most {limit:g}, got {r}")
     return r
 
 
 def stack_obstacles(
     obstacles: Sequence[ObstacleEstimate],
+    limit: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Validate obstacle estimates and stack them into arrays.
 
@@ -79,6 +112,8 @@ def stack_obstacles(
     obstacles : sequence of ObstacleEstimate
         Estimated centre position (m), velocity (m/s), acceleration (m/s^2),
         NED, and radius r_s (m, margin included). May be empty.
+    limit : float, optional
+        Largest accepted magnitude of every component and radius (SI).
 
     Returns
     -------
@@ -90,8 +125,8 @@ def stack_obstacles(
     Raises
     ------
     ValueError
-        A vector of the wrong shape, a NaN/inf anywhere or a non-positive
-        radius, named as e.g. ``obstacles[1].radius``.
+        A vector of the wrong shape, a NaN/inf anywhere, a non-positive
+        radius or a value beyond ``limit``, named as e.g. ``obstacles[1].radius``.
     """
     n = len(obstacles)
     P = np.empty((n, 3))
@@ -102,10 +137,10 @@ def stack_obstacles(
         for attr, out in (("position", P), ("velocity", V), ("acceleration", A)):
             if not hasattr(ob, attr):
                 raise ValueError(f"obstacles[{i}] has no attribute {attr!r}")
-            out[i] = as_vector3(getattr(ob, attr), f"obstacles[{i}].{attr}")
+            out[i] = as_vector3(getattr(ob, attr), f"obstacles[{i}].{attr}", limit)
         if not hasattr(ob, "radius"):
             raise ValueError(f"obstacles[{i}] has no attribute 'radius'")
-        R[i] = _radius(ob.radius, f"obstacles[{i}].radius")
+        R[i] = _radius(ob.radius, f"obstacles[{i}].radius", limit)
     return P, V, A, R
 
 
@@ -258,12 +293,28 @@ def screen_threats(
     Raises
     ------
     ValueError
-        Non-finite values, wrong shapes or non-positive radii, naming the argument.
+        Non-finite values, wrong shapes, non-positive radii, any component or
+        radius beyond ``GUIDANCE_INPUT_LIMIT``, or a detection grid that is not
+        positive, longer than ``MAX_DETECT_HORIZON_S`` or has more than
+        ``MAX_DETECT_SAMPLES`` samples; the message names the argument.
     """
-    r = as_vector3(uav_position, "uav_position")
-    v = as_vector3(uav_velocity, "uav_velocity")
-    g = as_vector3(goal, "goal")
-    P, V, A, R = stack_obstacles(obstacles)
+    lim = GUIDANCE_INPUT_LIMIT
+    r = as_vector3(uav_position, "uav_position", lim)
+    v = as_vector3(uav_velocity, "uav_velocity", lim)
+    g = as_vector3(goal, "goal", lim)
+    P, V, A, R = stack_obstacles(obstacles, lim)
+    step, horizon = float(detect_step), float(detect_horizon)
+    if not (math.isfinite(step) and step > 0.0):
+        raise ValueError(f"detect_step must be positive and finite, got {detect_step!r}")
+    if not (math.isfinite(horizon) and 0.0 <= horizon <= MAX_DETECT_HORIZON_S):
+        raise ValueError(
+            f"detect_horizon must be in [0, {MAX_DETECT_HORIZON_S:g}] s, got {detect_horizon!r}"
+        )
+    if horizon / step > MAX_DETECT_SAMPLES:
+        raise ValueError(
+            f"detect_horizon / detect_step = {horizon / step:.3g} samples, above the limit "
+            f"of {MAX_DETECT_SAMPLES}"
+        )
     if P.shape[0] == 0:
         return None
     t1_all = first_collision_times(r, v, P, V, A, R, detect_step, detect_horizon)  # eq. (4)
