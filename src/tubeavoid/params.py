@@ -85,6 +85,14 @@ closing speed the 20 m sensor gives 0.2 s of warning, less than any
 reactive avoidance can use. Also bounds ``ControllerParams.cruise_speed_mps``."""
 MAX_ACCEL_MPS2 = 50.0
 """Largest acceleration, m/s^2 (about 5 g): multirotors reach 2-4 g of thrust."""
+MIN_CRUISE_SPEED_MPS = 0.1
+"""Slowest cruise speed, m/s: it is also the v_avg of eq. (13) unless set, and
+the flight check samples t_go = |p - r| / v_avg at t_d; at 0.1 m/s a 40 m
+flight is 400 s, 8000 samples per candidate (1e-9 m/s tried to allocate
+522 GiB)."""
+MAX_VERTICAL_ACCEL_MPS2 = 9.0
+"""Largest vertical acceleration command, m/s^2: the controller needs it below
+g (9.81), where the commanded collective thrust would reach zero."""
 MAX_GAIN = 1e4
 """Largest controller gain (1/s or 1/s^2): the default attitude gain is 100;
 gains that large are only stable with small steps, which scenario.py checks."""
@@ -122,8 +130,9 @@ MAX_SPEED_MPS. Was 10 s."""
 MAX_CLUTTER_POINTS = 10_000
 """Most spurious points per scan: four times the returns of a 3 m sphere at
 5 m, 200,000 points per second at 20 Hz, all clustered by single linkage
-every scan. Real clutter (dust, rain) gives tens to hundreds. Was 1e6, which
-makes each scan's clustering the whole cost of the run."""
+every scan (measured: 0.25 s of wall time per scan at the limit). Real
+clutter (dust, rain) gives tens to hundreds. Was 1e6, which makes each scan's
+clustering the whole cost of the run."""
 
 
 @dataclass(frozen=True)
@@ -233,11 +242,11 @@ class ControllerParams:
 
     def __post_init__(self) -> None:
         _check_ranges(self, {
-            "cruise_speed_mps": (0.0, MAX_SPEED_MPS, False),
+            "cruise_speed_mps": (MIN_CRUISE_SPEED_MPS, MAX_SPEED_MPS, True),
             "position_gain_per_s": (0.0, MAX_GAIN, False),
             "velocity_gain_per_s": (0.0, MAX_GAIN, False),
             "max_tilt_deg": (0.0, 60.0, False),
-            "max_vertical_accel_mps2": (0.0, MAX_ACCEL_MPS2, False),
+            "max_vertical_accel_mps2": (0.0, MAX_VERTICAL_ACCEL_MPS2, False),
             "attitude_gain_per_s2": (0.0, MAX_GAIN, False),
             "rate_gain_per_s": (0.0, MAX_GAIN, False),
             "yaw_deg": (-360.0, 360.0, True),

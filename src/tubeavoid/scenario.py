@@ -46,6 +46,7 @@ import numpy as np
 from tubeavoid.params import (
     MAX_ACCEL_MPS2,
     MAX_SPEED_MPS,
+    MIN_CRUISE_SPEED_MPS,
     AllParams,
     ConeParams,
     ControllerParams,
@@ -309,6 +310,15 @@ def _check_steps(duration: float, params: AllParams) -> None:
             f"duration_s: {duration:g} s at sim.dt_s = {dt:g} s is {ticks:.3g} control steps, "
             f"above the limit of {MAX_CONTROL_TICKS:,}"
         )
+    for key, v_avg in (
+        ("guidance.v_avg", params.guidance.v_avg), ("cone.v_avg", params.cone.v_avg)
+    ):
+        # eq. (13): the flight check samples t_go = |p - r| / v_avg at t_d
+        if v_avg < MIN_CRUISE_SPEED_MPS:
+            raise ScenarioError(
+                f"{key}: {v_avg:g} m/s is below the limit of {MIN_CRUISE_SPEED_MPS:g} m/s "
+                f"(the flight check samples |p - r| / v_avg seconds)"
+            )
     veh, ctrl = params.vehicle, params.control
     rates = {
         "vehicle.motor_time_constant_s": 1.0 / veh.motor_time_constant_s,
