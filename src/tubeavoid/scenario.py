@@ -331,7 +331,7 @@ def _check_steps(duration: float, params: AllParams) -> None:
         "control.attitude_gain_per_s2": math.sqrt(max(ctrl.attitude_gain_per_s2)),
     }
     for key, rate in rates.items():
-        if rate * dt > MAX_STEP_RATE:
+        if rate * dt > MAX_STEP_RATE * (1.0 + 1e-9):  # at the limit up to rounding
             raise ScenarioError(
                 f"{key}: its rate {rate:.4g} 1/s times sim.dt_s = {dt:g} s is {rate * dt:.3g}, "
                 f"above the stable limit of {MAX_STEP_RATE:g}; lower it or sim.dt_s"
@@ -549,11 +549,16 @@ def _norm_at_most(
 ) -> None:
     """Raise ScenarioError when ``|vec| > limit``; components are checked first,
     so that the norm of a huge vector (1e308) is never formed (no overflow)."""
-    if np.max(np.abs(vec)) > limit or float(np.linalg.norm(vec)) > limit:
-        raise ScenarioError(
-            f"{where}: {what} is above the limit of {limit:g} {unit} ({reason}), "
-            f"got {_show(vec.tolist())}"
-        )
+    if np.max(np.abs(vec)) > limit:
+        value = ""
+    else:
+        norm = float(np.linalg.norm(vec))
+        if norm <= limit:
+            return
+        value = f" {norm:.6g} {unit}"
+    raise ScenarioError(
+        f"{where}: {what}{value} is above the limit of {limit:g} {unit} ({reason})"
+    )
 
 
 def scenario_to_toml(scenario: Scenario) -> str:
