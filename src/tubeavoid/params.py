@@ -6,11 +6,13 @@ guidance design values of its eq. (16); the vehicle, controller and filter
 values are "identical to those used in [24]", which is not available, so the
 defaults below are chosen for a hexacopter of about 2 kg and documented one by
 one. Scenario files override any field by name (``[vehicle]``, ``[control]``,
-``[sensor]``, ``[tracking]``, ``[guidance]``, ``[cone]``, ``[sim]`` tables).
+``[sensor]``, ``[tracking]``, ``[guidance]``, ``[cone]``, ``[vo]``, ``[orca]``,
+``[sim]``, ``[faults]`` tables).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -40,6 +42,14 @@ def _check_ranges(obj: object, rules: dict[str, tuple[float, float, bool]]) -> N
             if not ok:
                 lo = "[" if low_inclusive else "("
                 raise ValueError(f"{cls}.{name} must be in {lo}{low}, {high}], got {value!r}")
+
+
+def _check_int(obj: object, *names: str) -> None:
+    """Raise ValueError naming the field when it is not an integer (bools excluded)."""
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{type(obj).__name__}.{name} must be an integer, got {value!r}")
 
 
 _POS = (0.0, math.inf, False)
@@ -204,35 +214,64 @@ class ControllerParams:
     """Cascaded position and attitude controller (paper Sec. II-B).
 
     Position loop: PD on the position error gives a desired acceleration; the
-    proportional branch is a velocity command saturated at ``cruise_speed_mps``
-    so that a far goal is approached at cruise speed rather than with the
-    unbounded speed of a pure PD law. Thrust and roll/pitch commands follow
-    from the desired acceleration; roll and pitch are limited to
-    ``max_tilt_deg``. The attitude loop is PD on the attitude error.
+    proportional branch is a velocity command, shaped as a square root beyond
+    a linear zone (the speed that can still brake at ``braking_accel_mps2``)
+    and saturated at ``cruise_speed_mps``, so that a far goal is approached at
+    cruise speed rather than with the unbounded speed of a pure PD law.
+
+    Calibration (issue 12): the paper detects the Sim I obstacle at 3.35 s,
+    which needs the vehicle 9.49-10.36 m along then, i.e. cruise reached at
+    about the tilt-limited acceleration. The first build (cruise 3.4 m/s,
+    kv 2.5 1/s, attitude 10 rad/s, linear position loop) was 9.04 m along
+    and detected at 3.40 s (Sim II 0.15 s late). Each lag was cut where it
+    arises: attitude natural frequency 10 -> 20 rad/s (0.2 -> 0.1 s of tilt
+    build-up), velocity gain 2.5 -> 5 1/s (cruise approached 0.6 instead of
+    1.3 m/s below it), and the cruise speed chosen in the paper's range of
+    3.35-3.65 m/s (NOTES.md) to match the detection times: 3.6 m/s gives
+    Sim I 3.35 s and Sim II 2.60 / 3.20 / 4.00 s (paper 2.60 / 3.15 / 3.95);
+    3.5 m/s gave 3.35 s and 2.65 / 3.25 / 4.00 s. Free 30 m flight: 8.93 s.
+    Only detection times and the free flight were used, never avoidance results.
+
+    Thrust and roll/pitch commands follow from the desired acceleration; roll
+    and pitch are limited to ``max_tilt_deg``. The attitude loop is PD on the attitude error.
     """
 
-    cruise_speed_mps: float = 3.4
-    """Speed limit of the position loop, m/s. The paper's vehicle flies 30 m
-    in about 10.3 s with a detour (NOTES.md: 3 to 3.5 m/s)."""
-    position_gain_per_s: float = 1.2
-    """Position error to velocity command, 1/s: the velocity command falls
-    below cruise speed 2.8 m from the setpoint, the start of the braking."""
-    velocity_gain_per_s: float = 2.5
+    cruise_speed_mps: float = 3.6
+    """Speed limit of the position loop, m/s: calibrated on the paper's
+    detection times (class docstring); the paper's vehicle flies 30 m in about
+    10.3 s with a detour (NOTES.md: 3.35 to 3.65 m/s)."""
+    position_gain_per_s: float = 2.0
+    """Position error to velocity command in the linear zone, 1/s: linear up
+    to a_b / kp^2 = 0.75 m from the setpoint; with the square-root shaping the
+    command falls below the 3.6 m/s cruise 2.54 m from it."""
+    velocity_gain_per_s: float = 5.0
     """Velocity error to acceleration command, 1/s. Unsaturated, the loop is
-    the PD law a = kv kp e - kv v: natural frequency 1.73 rad/s, damping 0.72.
-    With the vehicle's drag and the controller's drag feed-forward the
-    effective kv is kv + c_d/m = 2.625 1/s: 1.77 rad/s, damping 0.74."""
+    the PD law a = kv kp e - kv v; with the vehicle's drag and the
+    controller's drag feed-forward the effective kv is kv + c_d/m = 5.125 1/s:
+    natural frequency 3.2 rad/s, damping 0.80, a sixth of the attitude loop's
+    20 rad/s. The tilt limit holds the acceleration until 0.6 m/s below the
+    commanded speed (the first build's 2.5 1/s: 1.3 m/s)."""
     max_tilt_deg: float = 20.0
     """Roll and pitch command limit, degrees (paper Sec. V)."""
+    braking_accel_mps2: float = 3.0
+    """Deceleration a_b of the square-root position loop, m/s^2 (ArduPilot's
+    ``sqrt_controller``): beyond ``a_b / position_gain_per_s`` of speed the
+    velocity command is ``sqrt(2 a_b (d - a_b / (2 kp^2)))`` toward a
+    setpoint d metres away, the speed from which braking at a_b still stops
+    there, instead of the linear ``kp d``. 3.0 m/s^2 is 84 % of the
+    tilt-limited g tan(20 deg) = 3.57 m/s^2, leaving the velocity loop room to
+    correct. 0: linear position loop (the first build)."""
     max_vertical_accel_mps2: float = 4.0
     """Vertical acceleration command limit, m/s^2: at +-4 m/s^2 the collective
     needs 24 to 57 % of the maximum thrust of 48.6 N, leaving rotor range for
     the attitude moments; it also bounds the tilt cone, (g - a_z) tan(tilt)."""
-    attitude_gain_per_s2: tuple[float, float, float] = (100.0, 100.0, 16.0)
+    attitude_gain_per_s2: tuple[float, float, float] = (400.0, 400.0, 64.0)
     """Attitude error to angular acceleration, 1/s^2 (roll, pitch, yaw): roll
-    and pitch natural frequency 10 rad/s, about six times the position loop
-    and a fifth of the 50 rad/s motor bandwidth; yaw 4 rad/s (only held)."""
-    rate_gain_per_s: tuple[float, float, float] = (20.0, 20.0, 6.0)
+    and pitch natural frequency 20 rad/s, six times the velocity loop and
+    below half the 50 rad/s motor bandwidth (attitude loops of small
+    multirotors run at 15-30 rad/s); yaw 8 rad/s (only held; at 4 rad/s the
+    stiffer roll and pitch transients coupled 1.2 degrees into yaw)."""
+    rate_gain_per_s: tuple[float, float, float] = (40.0, 40.0, 12.0)
     """Body-rate error to angular acceleration, 1/s (roll, pitch, yaw): roll and
     pitch critically damped, so that a saturated 20-degree tilt command is met
     without overshoot (at damping 0.75 the actual tilt overshoots it by about
@@ -247,6 +286,7 @@ class ControllerParams:
             "velocity_gain_per_s": (0.0, MAX_GAIN, False),
             "max_tilt_deg": (0.0, 60.0, False),
             "max_vertical_accel_mps2": (0.0, MAX_VERTICAL_ACCEL_MPS2, False),
+            "braking_accel_mps2": (0.0, 20.0, True),
             "attitude_gain_per_s2": (0.0, MAX_GAIN, False),
             "rate_gain_per_s": (0.0, MAX_GAIN, False),
             "yaw_deg": (-360.0, 360.0, True),
@@ -425,10 +465,13 @@ class TubeParams:
     farther from the goal, within the vehicle's tracking error; 24 instead
     of 36 cuts the candidates (up to 3 x 402 x 24 = 29k) and the cost of a
     call by about a quarter."""
-    v_avg: float = 3.4
-    """Average speed of eq. (13), m/s: the vehicle's cruise speed
-    (``ControllerParams.cruise_speed_mps``), the speed the saturated position
-    loop flies toward a distant aiming point; keep the two equal."""
+    v_avg: float | None = None
+    """Average speed of eq. (13), m/s. None (the default): the vehicle's cruise
+    speed ``ControllerParams.cruise_speed_mps``, the speed
+    the saturated position loop flies toward a distant aiming point; the
+    guidance registry binds it from the run's own ``AllParams`` (see
+    :attr:`AllParams.guidance_speed_mps`), so a Python-built and a TOML-built
+    run fly the same vehicle."""
     min_obstacle_speed: float = 0.1
     """Predicted obstacle speed below which its velocity gives no usable
     normal for eq. (10), m/s; the line of sight is used instead. 0.1 m/s is
@@ -439,34 +482,34 @@ class TubeParams:
     far beyond the sphere surface along the outward radius, m."""
 
     def __post_init__(self) -> None:
-        for name in ("detect_step", "detect_horizon", "tube_step", "v_avg"):
-            value = getattr(self, name)
-            if not 0.0 < value < float("inf"):
-                raise ValueError(f"TubeParams.{name} must be positive and finite, got {value}")
-        for name in ("tube_half_length", "min_obstacle_speed", "escape_margin"):
-            value = getattr(self, name)
-            if not 0.0 <= value < float("inf"):
-                raise ValueError(f"TubeParams.{name} must be >= 0 and finite, got {value}")
-        if isinstance(self.n_phi, bool) or not isinstance(self.n_phi, int) or self.n_phi < 3:
-            raise ValueError(f"TubeParams.n_phi must be an integer >= 3, got {self.n_phi!r}")
+        _check_ranges(self, {
+            "detect_step": _POS, "detect_horizon": _POS, "tube_step": _POS,
+            "tube_half_length": _NONNEG, "n_phi": (3, 100_000, True),
+            "min_obstacle_speed": _NONNEG, "escape_margin": _NONNEG,
+        })
+        if self.v_avg is not None:
+            _check_ranges(self, {"v_avg": _POS})
+        _check_int(self, "n_phi")
+
+    @property
+    def speed_mps(self) -> float:
+        """v_avg of eq. (13), m/s: the set value, else the default cruise speed."""
+        return ControllerParams.cruise_speed_mps if self.v_avg is None else self.v_avg
 
 
 @dataclass(frozen=True)
 class ConeParams:
-    """The paper's "previous algorithm" [24]: collision cone on the
-    instantaneous bounding sphere."""
+    """The paper's "previous algorithm" [24]: collision cone on the bounding
+    sphere predicted at the eq. (4) collision time, held there
+    (:mod:`tubeavoid.guidance.cone` gives the reading and its evidence)."""
 
     n_phi: int = 36
     """Candidates on the cone's tangent circle: every 10 degrees (one circle
     per obstacle, so density is cheap here)."""
     prune_horizon_s: float = 1.0
     """Short-term obstacle motion considered when pruning, s: a candidate is
-    dropped if the obstacle's predicted sphere (eq. 2) covers it within this
-    horizon."""
-    v_avg: float = 3.4
-    """Speed assumed for the vehicle, m/s. Not used by the reconstruction of
-    ``cone_aiming_point`` (its pruning looks at the candidate points, not at
-    the flight to them); kept so that scenario files may set it."""
+    dropped if any obstacle's predicted sphere (eq. 2) covers it within this
+    window after its sphere's time (t1; 0 for the instantaneous sphere)."""
     detect_step: float = 0.05
     """Time step of the collision test, s (same eq. 4 test as the tube)."""
     detect_horizon: float = 20.0
@@ -476,16 +519,11 @@ class ConeParams:
     far beyond the sphere surface along the outward radius, m."""
 
     def __post_init__(self) -> None:
-        for name in ("detect_step", "detect_horizon", "v_avg"):
-            value = getattr(self, name)
-            if not 0.0 < value < float("inf"):
-                raise ValueError(f"ConeParams.{name} must be positive and finite, got {value}")
-        for name in ("prune_horizon_s", "escape_margin"):
-            value = getattr(self, name)
-            if not 0.0 <= value < float("inf"):
-                raise ValueError(f"ConeParams.{name} must be >= 0 and finite, got {value}")
-        if isinstance(self.n_phi, bool) or not isinstance(self.n_phi, int) or self.n_phi < 3:
-            raise ValueError(f"ConeParams.n_phi must be an integer >= 3, got {self.n_phi!r}")
+        _check_ranges(self, {
+            "n_phi": (3, 100_000, True), "prune_horizon_s": _NONNEG,
+            "detect_step": _POS, "detect_horizon": _POS, "escape_margin": _NONNEG,
+        })
+        _check_int(self, "n_phi")
 
 
 @dataclass(frozen=True)
@@ -504,6 +542,15 @@ class SimParams:
             "dt_s": (0.0, 0.05, False), "sensor_every_ticks": (1, 10_000, True),
             "goal_tolerance_m": _POS,
         })
+        _check_int(self, "sensor_every_ticks")
+
+    @property
+    def scan_period_s(self) -> float:
+        """Time between LiDAR scans, s: ``sensor_every_ticks * dt_s`` (0.05 s, 20 Hz).
+
+        The one place the scan period is derived; the loop, the Avoider and
+        the tracker read it from here."""
+        return self.sensor_every_ticks * self.dt_s
 
 
 @dataclass(frozen=True)
@@ -527,6 +574,141 @@ class FaultParams:
 
 
 @dataclass(frozen=True)
+class VOParams:
+    """3-D velocity-obstacle sampler, a reactive peer of the tube
+    (:mod:`tubeavoid.guidance.vo`).
+
+    Values are fixed from the velocity-obstacle literature and from this
+    vehicle's own parameters, before any evaluation (none is tuned on a
+    campaign): the time horizon and the sampling follow issue 13's setup, the
+    reachable set is Fiorini and Shiller's (1998) ``v_now + Dt A`` with the
+    tilt-limited acceleration of :class:`ControllerParams`.
+    """
+
+    v_pref_mps: float | None = None
+    """Preferred (and largest sampled) speed, m/s. None (the default): the
+    vehicle's cruise speed ``ControllerParams.cruise_speed_mps``, at which the
+    saturated position loop flies (a faster candidate could not be flown); the
+    registry binds it from the run's ``AllParams``."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s: ``min(v_pref, k |goal - p|)``, a
+    linear slow-down over the last v_pref / k = 3 m (the first build's linear
+    position-loop gain, fixed before any evaluation of the peers)."""
+    lead_time_s: float = 1.0
+    """L, s: a chosen velocity v becomes the aiming point p + v L. Issue 13's
+    study used 1 s; with 2 s its ORCA run lost the slow-down solutions (a short
+    aiming vector is what makes the position loop brake) and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """Horizon over which each candidate flies straight, s (issue 13's setup;
+    ORCA's time horizon below is the same): 17 m at cruise speed, inside the
+    20 m LiDAR range, so the check never relies on obstacles not yet seen."""
+    time_step_s: float = 0.05
+    """Time step of the sampled flights, s: t_d of eq. (4), the step of the
+    threat screen; a 8 m/s closing speed moves 0.4 m per step, which misses
+    the closest approach to a 2.5 m sphere by at most 0.4^2 / (8 x 2.5) = 8 mm."""
+    n_directions: int = 1202
+    """Directions sampled on a Fibonacci sphere (issue 13's 1,202): mean
+    spacing sqrt(4 pi / 1202) = 5.9 degrees, 0.35 m at 3.4 m/s over 1 s."""
+    speed_fractions: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    """Sampled speeds as fractions of ``v_pref_mps`` (0.85 m/s apart), in every
+    direction; the preferred velocity itself and hover (zero) are added."""
+    max_tilt_deg: float | None = None
+    """Tilt limit, degrees. None (the default): ``ControllerParams.max_tilt_deg``
+    (paper Sec. V), bound by the registry from the run's ``AllParams``: the
+    reachable acceleration is a_max = g tan(tilt) = 3.57 m/s^2 in every
+    direction (below the 4 m/s^2 vertical limit, so the ball is conservative
+    vertically)."""
+    reaction_time_s: float = 1.0
+    """Dt of the reachable set ``|v - v_now| <= a_max Dt``, s: the lead time L,
+    over which the aiming point asks the vehicle to take up v (3.57 m/s of
+    velocity change: a 63-degree turn at cruise, or a stop)."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS,
+            "speed_fractions": (0.0, 1.0, False),
+            "reaction_time_s": _POS, "detect_step": _POS, "detect_horizon": _POS,
+        })
+        if self.v_pref_mps is not None:
+            _check_ranges(self, {"v_pref_mps": _POS})
+        if self.max_tilt_deg is not None:
+            _check_ranges(self, {"max_tilt_deg": (0.0, 60.0, False)})
+        if (isinstance(self.n_directions, bool) or not isinstance(self.n_directions, int)
+                or self.n_directions < 12):
+            raise ValueError(
+                f"VOParams.n_directions must be an integer >= 12, got {self.n_directions!r}"
+            )
+        if not isinstance(self.speed_fractions, tuple) or not self.speed_fractions:
+            raise ValueError(
+                f"VOParams.speed_fractions must be a non-empty tuple, got {self.speed_fractions!r}"
+            )
+
+    def resolved(self, control: ControllerParams | None = None) -> VOParams:
+        """A copy with the values that follow the vehicle filled in from
+        ``control`` (default: the default controller)."""
+        c = ControllerParams() if control is None else control
+        return dataclasses.replace(
+            self,
+            v_pref_mps=c.cruise_speed_mps if self.v_pref_mps is None else self.v_pref_mps,
+            max_tilt_deg=c.max_tilt_deg if self.max_tilt_deg is None else self.max_tilt_deg,
+        )
+
+
+@dataclass(frozen=True)
+class ORCAParams:
+    """ORCA-3D, a reactive peer of the tube (:mod:`tubeavoid.guidance.orca`).
+
+    Values follow RVO2-3D (van den Berg et al.; the library's agent model and
+    linear programs) with issue 13's setup, fixed before any evaluation.
+    """
+
+    v_pref_mps: float | None = None
+    """Preferred speed and ORCA's maximum speed (the LP's speed sphere), m/s.
+    None (the default): the cruise speed ``ControllerParams.cruise_speed_mps``,
+    bound by the registry from the run's ``AllParams``."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s, as ``VOParams.goal_gain_per_s``."""
+    lead_time_s: float = 1.0
+    """L, s: the ORCA velocity v becomes the aiming point p + v L; issue 13:
+    with 2 s ORCA lost its slow-down solutions and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """tau, s: ORCA's time horizon (issue 13's setup; RVO2-3D's example uses
+    10 s for slow crowds): velocities that collide within tau are excluded."""
+    time_step_s: float = 0.05
+    """Time step of RVO2's collision branch (vehicle already inside an r_s:
+    leave within one step), s: the decision period, 20 Hz scans, the role of
+    RVO2's simulation step."""
+    responsibility: float = 1.0
+    """Share of the avoidance the vehicle takes, in (0, 1]: 1 for non-cooperative
+    obstacles (they take none); 0.5 reproduces RVO2's reciprocal default."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS, "responsibility": (0.0, 1.0, False),
+            "detect_step": _POS, "detect_horizon": _POS,
+        })
+        if self.v_pref_mps is not None:
+            _check_ranges(self, {"v_pref_mps": _POS})
+
+    def resolved(self, control: ControllerParams | None = None) -> ORCAParams:
+        """A copy with ``v_pref_mps`` filled in from ``control`` (default: the
+        default controller) when it follows the vehicle."""
+        c = ControllerParams() if control is None else control
+        v = c.cruise_speed_mps if self.v_pref_mps is None else self.v_pref_mps
+        return dataclasses.replace(self, v_pref_mps=v)
+
+
+@dataclass(frozen=True)
 class AllParams:
     """All parameter groups of one run."""
 
@@ -538,14 +720,23 @@ class AllParams:
     cone: ConeParams = field(default_factory=ConeParams)
     sim: SimParams = field(default_factory=SimParams)
     faults: FaultParams = field(default_factory=FaultParams)
+    vo: VOParams = field(default_factory=VOParams)
+    orca: ORCAParams = field(default_factory=ORCAParams)
 
     def __post_init__(self) -> None:
         # The loop owns the rates: the scan period is sensor_every_ticks control
         # ticks, so the sensor's nominal rate must agree with it.
-        period = self.sim.dt_s * self.sim.sensor_every_ticks
+        period = self.sim.scan_period_s
         if abs(self.sensor.rate_hz * period - 1.0) > 1e-6:
             raise ValueError(
                 f"sensor.rate_hz = {self.sensor.rate_hz} disagrees with the loop's scan period "
                 f"sim.dt_s * sim.sensor_every_ticks = {period:g} s "
                 f"({1.0 / period:g} Hz); change sim.sensor_every_ticks with it"
             )
+
+    @property
+    def guidance_speed_mps(self) -> float:
+        """v_avg of eq. (13), m/s: ``guidance.v_avg`` if set, else this run's
+        ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
+        v = self.guidance.v_avg
+        return self.control.cruise_speed_mps if v is None else v

@@ -52,10 +52,12 @@ from tubeavoid.params import (
     ControllerParams,
     FaultParams,
     LidarParams,
+    ORCAParams,
     SimParams,
     TrackingParams,
     TubeParams,
     VehicleParams,
+    VOParams,
 )
 from tubeavoid.world.obstacles import ObstacleMotion
 
@@ -66,6 +68,8 @@ PARAM_TABLES: dict[str, type] = {
     "tracking": TrackingParams,
     "guidance": TubeParams,
     "cone": ConeParams,
+    "vo": VOParams,
+    "orca": ORCAParams,
     "sim": SimParams,
     "faults": FaultParams,
 }
@@ -105,6 +109,11 @@ controller (1/motor lag, drag/mass, damping/inertia, the velocity, position
 and body-rate gains, the square root of the attitude gain). RK4 on a decay
 rate is stable up to 2.79 and a zero-order-hold loop up to 2; 1 keeps a
 margin, and the defaults give at most 0.25 (motor lag)."""
+MAX_TORQUE_THRUST_RATIO_M = 0.1
+"""Largest ``vehicle.drag_torque_coeff / vehicle.thrust_coeff``, m: propellers
+have k_Q/k_T of 0.01 to 0.05 m (this vehicle 0.016 m); a larger drag torque
+makes the yaw axis so stiff that the vehicle diverged (1e-2 at the default
+thrust coefficient sent it to 1e87 m within 0.3 s)."""
 MAX_NAME_CHARS = 100
 """Longest ``name``: it names output files (255-byte limit)."""
 MAX_TEXT_CHARS = 100_000
@@ -271,13 +280,6 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     for table, cls in PARAM_TABLES.items():
         if table in data:
             groups[table] = override_params(cls(), _table(data, table, ""), f"{table}.")
-    # eq. (13)'s average speed follows the cruise speed unless set explicitly
-    cruise = data.get("control", {}).get("cruise_speed_mps")
-    if cruise is not None:
-        for table in ("guidance", "cone"):
-            if "v_avg" not in data.get(table, {}):
-                base = groups.get(table, PARAM_TABLES[table]())
-                groups[table] = dataclasses.replace(base, v_avg=float(cruise))
     try:
         params = AllParams(**groups)
     except ValueError as exc:
@@ -310,16 +312,20 @@ def _check_steps(duration: float, params: AllParams) -> None:
             f"duration_s: {duration:g} s at sim.dt_s = {dt:g} s is {ticks:.3g} control steps, "
             f"above the limit of {MAX_CONTROL_TICKS:,}"
         )
-    for key, v_avg in (
-        ("guidance.v_avg", params.guidance.v_avg), ("cone.v_avg", params.cone.v_avg)
-    ):
+    v_avg = params.guidance_speed_mps  # guidance.v_avg, else the cruise speed
+    if v_avg < MIN_CRUISE_SPEED_MPS:
         # eq. (13): the flight check samples t_go = |p - r| / v_avg at t_d
-        if v_avg < MIN_CRUISE_SPEED_MPS:
-            raise ScenarioError(
-                f"{key}: {v_avg:g} m/s is below the limit of {MIN_CRUISE_SPEED_MPS:g} m/s "
-                f"(the flight check samples |p - r| / v_avg seconds)"
-            )
+        raise ScenarioError(
+            f"guidance.v_avg: {v_avg:g} m/s is below the limit of {MIN_CRUISE_SPEED_MPS:g} m/s "
+            f"(the flight check samples |p - r| / v_avg seconds)"
+        )
     veh, ctrl = params.vehicle, params.control
+    ratio = veh.drag_torque_coeff / veh.thrust_coeff
+    if ratio > MAX_TORQUE_THRUST_RATIO_M * (1.0 + 1e-9):
+        raise ScenarioError(
+            f"vehicle.drag_torque_coeff: {ratio:.4g} m times vehicle.thrust_coeff, above the "
+            f"limit of {MAX_TORQUE_THRUST_RATIO_M:g} m (propellers: 0.01 to 0.05 m)"
+        )
     rates = {
         "vehicle.motor_time_constant_s": 1.0 / veh.motor_time_constant_s,
         "vehicle.linear_drag_coeff_nspm": veh.linear_drag_coeff_nspm / veh.mass_kg,
@@ -364,7 +370,7 @@ def override_params(default: Any, table: dict[str, Any], prefix: str = "") -> An
             if abs(value) > 2**53:
                 # beyond float precision (the range check compares as floats)
                 raise ScenarioError(f"{where}: must be at most 2**53 in size, got {_show(value)}")
-        elif isinstance(current, float):
+        elif isinstance(current, float) or (current is None and _optional_float(default, key)):
             value = _as_float(value, where)
         elif isinstance(current, tuple):
             if not isinstance(value, list) or len(value) != len(current):
@@ -378,6 +384,11 @@ def override_params(default: Any, table: dict[str, Any], prefix: str = "") -> An
         return dataclasses.replace(default, **values)
     except (ValueError, TypeError, OverflowError) as exc:
         raise ScenarioError(_name_field(str(exc), type(default).__name__, prefix)) from None
+
+
+def _optional_float(default: Any, key: str) -> bool:
+    """The field ``key`` of ``default`` is a ``float | None`` (None: derived elsewhere)."""
+    return next(f for f in dataclasses.fields(default) if f.name == key).type == "float | None"
 
 
 def _name_field(message: str, cls_name: str, prefix: str) -> str:

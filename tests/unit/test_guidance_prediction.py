@@ -254,16 +254,17 @@ def test_values_at_the_screen_limit_give_finite_results_without_warnings(fn, rad
     # Closing at 2e6 m/s from 1e6 m: the spheres meet at t = (1e6 - r_s) / 2e6 s.
     ob = ObstacleEstimate(np.array([lim, 0.0, 0.0]), np.array([-lim, 0.0, 0.0]),
                           np.zeros(3), radius)
-    params = TubeParams(v_avg=lim) if fn is tube_aiming_point else ConeParams(v_avg=lim)
+    params = TubeParams(v_avg=lim) if fn is tube_aiming_point else ConeParams()
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an overflow warning would fail the test
         d = fn(np.zeros(3), np.array([lim, 0.0, 0.0]), np.array([lim, 0.0, 0.0]), [ob], params)
     assert d.avoid and d.t1[0] == pytest.approx(math.ceil((lim - radius) / 2e6 / 0.05) * 0.05)
     assert np.all(np.isfinite(d.aiming_point))
     # lateral offset of the aiming point: r_s on the tube's circle around the path,
-    # r_s sqrt(1 - (r_s/d)^2) on the cone's tangent circle (d = 1e6 m)
+    # r_s sqrt(1 - (r_s/d)^2) on the cone's tangent circle of the sphere held at t1
+    # (its centre d = 1e6 (1 - t1) m from the UAV)
     lateral = math.hypot(d.aiming_point[1], d.aiming_point[2])
-    cone_lateral = radius * math.sqrt(1.0 - (radius / lim) ** 2)
+    cone_lateral = radius * math.sqrt(1.0 - (radius / (lim * (1.0 - d.t1[0]))) ** 2)
     expected = radius if fn is tube_aiming_point else cone_lateral
     assert lateral == pytest.approx(expected, rel=1e-9)
     # the inside-the-sphere escape at the limit is finite too

@@ -158,11 +158,11 @@ def test_sensor_rate_must_agree_with_loop_period():
 
 def test_v_avg_follows_cruise_speed_unless_set():
     s = scenario_from_dict(_with(["control"], {"cruise_speed_mps": 2.5}))
-    assert s.params.guidance.v_avg == 2.5 and s.params.cone.v_avg == 2.5
+    assert s.params.guidance.v_avg is None and s.params.guidance_speed_mps == 2.5
     data = _with(["control"], {"cruise_speed_mps": 2.5})
     data["guidance"] = {"v_avg": 3.0}
     s = scenario_from_dict(data)
-    assert s.params.guidance.v_avg == 3.0 and s.params.cone.v_avg == 2.5
+    assert s.params.guidance.v_avg == 3.0 and s.params.guidance_speed_mps == 3.0
 
 
 @pytest.mark.parametrize("name", ["a/b", "../x", "", "with space"])
@@ -303,6 +303,18 @@ def test_stiff_parameters_need_a_small_enough_step():
         scenario_from_dict(_with(["control"], {"rate_gain_per_s": [1000.0, 20.0, 6.0]}))
     with pytest.raises(ScenarioError, match=r"^guidance\.v_avg: .* below the limit of 0.1"):
         scenario_from_dict(_with(["guidance"], {"v_avg": 0.01}))
+    with pytest.raises(ScenarioError, match=r"^vehicle\.drag_torque_coeff: 1000 m .* 0.1 m"):
+        scenario_from_dict(_with(["vehicle"], {"drag_torque_coeff": 1e-2}))
+
+
+@pytest.mark.parametrize(
+    ("kt", "kq"), [(1e-5, 1e-6), (P.MAX_THRUST_COEFF, P.MAX_DRAG_TORQUE_COEFF)]
+)
+def test_drag_torque_at_its_joint_limit_runs_without_overflow(kt, kq):
+    data = copy.deepcopy(_RUN_BASE)
+    data["vehicle"] = {"thrust_coeff": kt, "drag_torque_coeff": kq}
+    result = _run_clean(data)
+    assert np.all(np.abs(result.state[:, 0:3]) < 100.0)  # stays near its start in 0.3 s
 
 
 @pytest.mark.parametrize(
@@ -415,7 +427,8 @@ _RULE_KEYS = {
                 "rotor_speed_max_radps", "motor_time_constant_s", "linear_drag_coeff_nspm",
                 "angular_drag_coeff_nmsprad", "body_radius_m"],
     "control": ["cruise_speed_mps", "position_gain_per_s", "velocity_gain_per_s", "max_tilt_deg",
-                "max_vertical_accel_mps2", "attitude_gain_per_s2", "rate_gain_per_s", "yaw_deg"],
+                "max_vertical_accel_mps2", "braking_accel_mps2", "attitude_gain_per_s2",
+                "rate_gain_per_s", "yaw_deg"],
     "sensor": ["range_m", "rate_hz", "azimuth_resolution_deg", "elevation_resolution_deg",
                "range_noise_std_m", "dropout_prob", "max_incidence_deg"],
     "tracking": ["cluster_cutoff_m", "safety_margin_m", "convergence_time_s",
@@ -472,13 +485,23 @@ def test_parameters_at_their_limits_run_without_overflow(monkeypatch, table, key
     if key == "rate_hz":  # the loop's scan period must match: one scan per step
         data["sim"] = {"dt_s": 1.0 / value, "sensor_every_ticks": 1}
         data["duration_s"] = 0.1
-    try:
-        scenario_from_dict(data)
-    except ScenarioError as exc:
-        # a stiff value needs a smaller step (scenario.MAX_STEP_RATE): give it that step
-        rate = float(str(exc).split("its rate ")[1].split(" ")[0])
-        every = math.ceil(0.05 * rate / S.MAX_STEP_RATE)
-        data["sim"] = {"dt_s": 0.05 / every, "sensor_every_ticks": every}
+    for _ in range(3):  # adapt what the joint limits need, then it must validate
+        try:
+            scenario_from_dict(data)
+            break
+        except ScenarioError as exc:
+            msg = str(exc)
+            if msg.startswith("vehicle.drag_torque_coeff:"):
+                # k_Q / k_T within scenario.MAX_TORQUE_THRUST_RATIO_M: a propeller's 0.016 m
+                if key == "thrust_coeff":
+                    data["vehicle"]["drag_torque_coeff"] = value * 0.016
+                else:
+                    data["vehicle"]["thrust_coeff"] = min(P.MAX_THRUST_COEFF, value / 0.016)
+                continue
+            # a stiff value needs a smaller step (scenario.MAX_STEP_RATE): give it that step
+            rate = float(msg.split("its rate ")[1].split(" ")[0])
+            every = math.ceil(0.05 * rate / S.MAX_STEP_RATE)
+            data["sim"] = {"dt_s": 0.05 / every, "sensor_every_ticks": every}
     result = _run_clean(data)
     assert result.t[-1] <= data["duration_s"] + 1e-9
 

@@ -1,15 +1,18 @@
 """The simulation loop: the one place that knows the rates.
 
 Time is an integer tick count (``t = k * dt``, no drifting ``t += dt``). Every
-tick (200 Hz) the position controller and the RK4 vehicle step run; every
-``sensor_every_ticks`` ticks (20 Hz) the LiDAR scans, the scan (after the
-configured latency, unless lost) goes to the tracker, and guidance turns the
-usable tracks into the desired position.
+tick (200 Hz) the vehicle (:class:`tubeavoid.vehicle.Hexacopter`: position
+controller and RK4 step) advances; every ``sensor_every_ticks`` ticks (20 Hz)
+the LiDAR scans and the onboard pipeline (:class:`tubeavoid.avoider.Avoider`,
+the same object a vehicle imports) turns the scan delivered by then into the
+desired position. The loop only adds the world: obstacle truth, the sensor,
+its faults, and the logs.
 
 Sensor faults and what guidance does meanwhile: a lost scan is not given to the
-tracker (tracks keep their last estimate, nothing is deleted because of it);
-a late scan is given to the tracker with its own time stamp when it arrives.
-Guidance runs at every sensor tick in all cases, on the usable tracks of the
+Avoider (``points=None``: tracks keep their last estimate, nothing is deleted
+because of it); a late scan is given with its own time stamp
+(``scan_time_s``) at the first sensor tick after it arrives. The Avoider
+decides at every sensor tick in all cases, on the usable tracks of the
 latest tracker output, each propagated from its measurement time to the
 current time with the constant-acceleration model (eq. 2). So while the sensor
 is silent or stale the vehicle keeps avoiding the predicted obstacles, and
@@ -26,76 +29,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from tubeavoid.guidance import cone_aiming_point, tube_aiming_point
-from tubeavoid.guidance.prediction import predict_obstacle_position, predict_obstacle_velocity
-from tubeavoid.params import AllParams
+from tubeavoid.avoider import Avoider
+from tubeavoid.guidance.registry import ALGORITHMS, DEFAULT_ALGORITHM
 from tubeavoid.scenario import Scenario
 from tubeavoid.sim.result import RunResult
-from tubeavoid.tracking import TrackManager
-from tubeavoid.types import GuidanceDecision, ObstacleEstimate, Scan, TrackerOutput
-from tubeavoid.vehicle.control import _control, _ctrl_consts
-from tubeavoid.vehicle.dynamics import _clip_u, _consts, _rk4, hover_state
+from tubeavoid.types import GuidanceDecision, Scan
+from tubeavoid.vehicle.model import Hexacopter
 from tubeavoid.world.lidar import lidar_scan
 
-ALGORITHMS = ("tube", "cone", "none")
-
-
-def estimates_from_tracks(
-    tracker_out: TrackerOutput, now_s: float
-) -> tuple[list[ObstacleEstimate], list[int]]:
-    """Usable tracks as guidance inputs, propagated to ``now_s`` (eq. 2).
-
-    Parameters
-    ----------
-    tracker_out : TrackerOutput
-        Latest tracker output (its ``time_s`` is the scan time).
-    now_s : float
-        Decision time, s.
-
-    Returns
-    -------
-    estimates : list of ObstacleEstimate
-        NED, SI; radius r_s includes the margin.
-    track_ids : list of int
-        Track id of each estimate.
-    """
-    dt = now_s - tracker_out.time_s
-    estimates, ids = [], []
-    for tr in tracker_out.tracks:
-        if not tr.usable:
-            continue
-        p, v, a = tr.x[0:3], tr.x[3:6], tr.x[6:9]
-        if dt != 0.0:
-            p = predict_obstacle_position(p, v, a, dt)  # eq. (2)
-            v = predict_obstacle_velocity(v, a, dt)  # eq. (7)
-        estimates.append(ObstacleEstimate(p, v, a.copy(), float(tr.radius)))
-        ids.append(tr.id)
-    return estimates, ids
-
-
-def guidance_function(algorithm: str, params: AllParams) -> Callable | None:
-    """The guidance law named ``algorithm`` with its parameters bound.
-
-    Returns
-    -------
-    callable or None
-        ``f(uav_position, uav_velocity, goal, estimates) -> GuidanceDecision``
-        (NED, SI), or None for "none" (fly to the goal).
-    """
-    if algorithm == "tube":
-        return lambda p, v, g, obs: tube_aiming_point(p, v, g, obs, params=params.guidance)
-    if algorithm == "cone":
-        return lambda p, v, g, obs: cone_aiming_point(p, v, g, obs, params=params.cone)
-    if algorithm == "none":
-        return None
-    raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-
-
-def setpoint_for(decision: GuidanceDecision | None, goal: np.ndarray) -> np.ndarray:
-    """Desired position (NED, m): the aiming point while avoiding, else the goal (Table 2)."""
-    if decision is not None and decision.avoid and decision.aiming_point is not None:
-        return np.asarray(decision.aiming_point, dtype=float)
-    return goal.copy()
+__all__ = ["ALGORITHMS", "simulate"]
 
 
 def _clutter(
@@ -110,7 +52,7 @@ def _clutter(
 
 def simulate(
     scenario: Scenario,
-    algorithm: str = "tube",
+    algorithm: str = DEFAULT_ALGORITHM,
     seed: int | None = None,
     progress: Callable[[float], None] | None = None,
     *,
@@ -122,19 +64,21 @@ def simulate(
     ----------
     scenario : Scenario
         The encounter and its parameters.
-    algorithm : {"tube", "cone", "none"}
-        Guidance: the bounding tube, the paper's previous collision-cone
-        algorithm, or straight to the goal.
+    algorithm : str
+        Guidance law, a name of :data:`tubeavoid.guidance.registry.ALGORITHMS`
+        ("tube": the bounding tube; "cone": the paper's previous
+        collision-cone algorithm; "none": straight to the goal; ...).
     seed : int, optional
         Seed of the run's ``numpy.random.Generator`` (sensor noise, dropout,
         clutter). Without noise the run is deterministic whatever the seed.
     progress : callable, optional
         Called with the simulated time (s) once per simulated second.
     perception : bool
-        Cluster and track every delivered scan (default). False, allowed only
-        with ``algorithm="none"`` (which does not use the tracks), flies the
-        world and the LiDAR alone: scans and their per-obstacle point counts
-        (hence ``first_detected_s``) are logged, the track log stays empty.
+        Run the onboard pipeline on every delivered scan (default). False,
+        allowed only with ``algorithm="none"`` (which does not use the
+        tracks), flies the world and the LiDAR alone: scans and their
+        per-obstacle point counts (hence ``first_detected_s``) are logged, the
+        track log stays empty.
 
     Returns
     -------
@@ -142,18 +86,14 @@ def simulate(
         Ends at collision (separation below the vehicle's body radius), at the
         goal (within ``goal_tolerance_m``) or at ``duration_s``.
     """
-    guide = guidance_function(algorithm, scenario.params)
-    if not perception and guide is not None:
-        raise ValueError(f"perception=False needs algorithm 'none', got {algorithm!r}")
+    wall0 = time.perf_counter()
     params = scenario.params
-    veh, ctrl, sens, sim, faults = (
-        params.vehicle,
-        params.control,
-        params.sensor,
-        params.sim,
-        params.faults,
-    )
-    rng = np.random.default_rng(seed)
+    avoider = Avoider(params, algorithm)  # raises on an unknown name
+    guided = avoider.law.binder is not None
+    if not perception and guided:
+        raise ValueError(f"perception=False needs algorithm 'none', got {algorithm!r}")
+    veh, sens, sim, faults = params.vehicle, params.sensor, params.sim, params.faults
+    hexa = Hexacopter(veh, params.control)
     dt = sim.dt_s
     every = sim.sensor_every_ticks
     n_ticks = int(round(scenario.duration_s / dt))
@@ -162,20 +102,19 @@ def simulate(
     n_obs = len(obstacles)
     radii = np.array([o.radius for o in obstacles], dtype=float)
     goal = np.asarray(scenario.goal, dtype=float)
-    tracker = TrackManager(params.tracking, dt_s=every * dt, sensor_range_m=sens.range_m)
     noisy = sens.range_noise_std_m > 0 or sens.dropout_prob > 0
 
-    # Obstacle truth does not depend on the vehicle: every tick at once.
-    t_log = np.arange(n_ticks + 1) * dt
-    if n_obs:
-        centers_all = np.stack([ob.positions(t_log) for ob in obstacles], axis=1)
-    else:
-        centers_all = np.zeros((t_log.size, 0, 3))
-    center_rows = centers_all.tolist()
+    # Obstacle truth does not depend on the vehicle: computed a block of ticks
+    # at a time, so memory follows the simulated time, not duration_s.
+    truth = _Truth(obstacles, dt, n_ticks)
     radii_l = radii.tolist()
     gx, gy, gz = goal.tolist()
     body_r, goal_tol = veh.body_radius_m, sim.goal_tolerance_m
-    vc, cc = _consts(veh), _ctrl_consts(ctrl)
+    if seed is None and (noisy or faults.scan_dropout_prob > 0 or faults.clutter_points > 0):
+        # A run that draws random numbers reports the seed it drew, so that
+        # ``--seed`` repeats it; a deterministic run keeps "seed": null.
+        seed = int(np.random.SeedSequence().entropy % (2**63))
+    rng = np.random.default_rng(seed)
 
     # Per-tick logs as lists of float rows (cheaper than array row writes).
     state_rows: list[list[float]] = []
@@ -188,26 +127,30 @@ def simulate(
     est_rows: list[tuple] = []
     pending: deque[tuple[int, int, Scan]] = deque()  # (delivery tick, scan tick, scan)
 
-    xl = hover_state(np.asarray(scenario.uav_position, float), math.radians(ctrl.yaw_deg), veh)
-    xl = xl.tolist()
+    xl = hexa.hover_state(np.asarray(scenario.uav_position, float)).tolist()
     desired = (gx, gy, gz)
     att_cmd = (0.0, 0.0, 0.0)
-    latest: TrackerOutput | None = None
     outcome, t_collision, t_goal = "timeout", None, None
     second = int(round(1.0 / dt))
-    wall0 = time.perf_counter()
     k = 0
-    for k in range(t_log.size):
+    for k in range(n_ticks + 1):
         t = k * dt
         px, py, pz = xl[0], xl[1], xl[2]
         state_rows.append(xl)
 
         if n_obs:
-            sep_min = min(
-                math.sqrt((cx - px) * (cx - px) + (cy - py) * (cy - py) + (cz - pz) * (cz - pz))
-                - rad
-                for (cx, cy, cz), rad in zip(center_rows[k], radii_l, strict=True)
-            )
+            if n_obs <= _FEW_OBSTACLES:
+                sep_min = min(
+                    math.sqrt(
+                        (cx - px) * (cx - px) + (cy - py) * (cy - py) + (cz - pz) * (cz - pz)
+                    )
+                    - rad
+                    for (cx, cy, cz), rad in zip(truth.rows(k), radii_l, strict=True)
+                )
+            else:
+                c = truth.centers(k)
+                dx, dy, dz = c[:, 0] - px, c[:, 1] - py, c[:, 2] - pz
+                sep_min = float(np.min(np.sqrt(dx * dx + dy * dy + dz * dz) - radii))
             if sep_min < body_r:
                 outcome, t_collision = "collision", t
                 desired_rows.append(desired)
@@ -220,12 +163,11 @@ def simulate(
             att_rows.append(att_cmd)
             break
 
-        sensor_tick = k % every == 0
-        if sensor_tick:
+        if k % every == 0:
             pos = np.array(xl[0:3])
-            centers = centers_all[k]
+            vel = np.array(xl[3:6])
             scan_rng = rng if noisy else None
-            scan = lidar_scan(pos, centers, radii, sens, time_s=t, rng=scan_rng)
+            scan = lidar_scan(pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng)
             counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
             lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob
             scans_t.append(t)
@@ -244,53 +186,54 @@ def simulate(
                 if perception:
                     pending.append((k + latency_ticks, k, scan))
 
-        while pending and pending[0][0] <= k:
-            _, k_scan, delivered = pending.popleft()
-            latest = tracker.step(delivered.time_s, delivered.points, delivered.origin)
-            si = len(step_t)
-            step_t.append(delivered.time_s)
-            step_case.append(latest.cl_case)
-            step_ncl.append(latest.n_clusters)
-            truth_c = centers_all[k_scan]
-            for tr in latest.tracks:
-                if n_obs:
-                    truth = int(np.argmin(np.linalg.norm(truth_c - tr.x[0:3], axis=1)))
-                else:
-                    truth = -1
-                tr_rows.append(
-                    (si, tr.id, tr.x, tr.P, tr.radius, tr.usable, truth, tr.measured_center)
+            if perception:
+                # A constant latency delivers at most one scan per scan period,
+                # in order; the decision is made on the tracks it leaves.
+                k_scan, delivered = k, None
+                if pending and pending[0][0] <= k:
+                    _, k_scan, delivered = pending.popleft()
+                out = avoider.step(
+                    t,
+                    None if delivered is None else delivered.points,
+                    pos,
+                    vel,
+                    goal,
+                    None if delivered is None else delivered.origin,
+                    scan_time_s=None if delivered is None else delivered.time_s,
                 )
-
-        if sensor_tick:
-            decision: GuidanceDecision | None = None
-            ids: list[int] = []
-            if guide is not None and latest is not None:
-                estimates, ids = estimates_from_tracks(latest, t)
-                decision = guide(pos.copy(), np.array(xl[3:6]), goal, estimates)
-                gi = len(dec_rows)
-                for e, tid in zip(estimates, ids, strict=True):
-                    est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
-            setpoint = setpoint_for(decision, goal)
+                if out.observed:
+                    _log_tracks(
+                        out.tracks, truth.centers(k_scan), n_obs, (step_t, step_case, step_ncl),
+                        tr_rows,
+                    )
+                setpoint = out.setpoint
+                if guided:
+                    gi = len(dec_rows)
+                    for e, tid in zip(out.estimates, out.track_ids, strict=True):
+                        est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
+                    dec_rows.append(_decision_row(t, pos, vel, out.decision, out.track_ids))
+            else:
+                setpoint = goal
             if not np.isfinite(setpoint).all():
                 raise ValueError(f"guidance gave a non-finite setpoint {setpoint}")
             desired = tuple(setpoint.tolist())
-            if guide is not None:
-                dec_rows.append(_decision_row(t, pos, np.array(xl[3:6]), decision, ids))
 
-        # The controller and the RK4 step on floats (position_control and
-        # rk4_step without their array wrappers; same arithmetic).
-        w, _, roll_c, pitch_c, *_ = _control(xl, *desired, vc, cc)
-        att_cmd = (roll_c, pitch_c, cc.yaw)
+        tick = hexa.advance(xl, desired, dt)
+        att_cmd = tick.attitude_cmd
         desired_rows.append(desired)
         att_rows.append(att_cmd)
-        xl = _rk4(xl, _clip_u(w, vc), dt, vc)
+        xl = tick.state
         if progress is not None and k % second == 0 and k > 0:
             progress(t)
 
     state_log = np.array(state_rows, dtype=float)
-    centers_log = centers_all[: k + 1]
-    # Same arithmetic as a per-tick norm: ((dx^2 + dy^2) + dz^2) along the last axis.
-    sep_log = np.linalg.norm(centers_log - state_log[:, None, 0:3], axis=2) - radii
+    centers_log = truth.log(k + 1)
+    sep_log = np.empty(centers_log.shape[:2])
+    for lo in range(0, centers_log.shape[0], _TRUTH_BLOCK_TICKS):
+        hi = lo + _TRUTH_BLOCK_TICKS
+        # Same arithmetic as a per-tick norm: ((dx^2 + dy^2) + dz^2) along the last axis.
+        d = centers_log[lo:hi] - state_log[lo:hi, None, 0:3]
+        sep_log[lo:hi] = np.linalg.norm(d, axis=2) - radii
     n = k + 1
     wall = time.perf_counter() - wall0
     return RunResult(
@@ -306,11 +249,11 @@ def simulate(
         sensor_range_m=sens.range_m,
         goal=goal,
         radii=radii,
-        t=t_log[:n],
+        t=np.arange(n) * dt,
         state=state_log,
         desired=np.array(desired_rows, dtype=float).reshape(n, 3),
         attitude_cmd=np.array(att_rows, dtype=float).reshape(n, 3),
-        obstacle_centers=centers_log.copy(),
+        obstacle_centers=centers_log,
         separation=sep_log,
         scan_t=np.array(scans_t, dtype=float),
         scan_points_per_obstacle=np.array(scan_pts, dtype=int).reshape(len(scan_pts), n_obs),
@@ -324,6 +267,68 @@ def simulate(
         **_estimate_arrays(est_rows),
         meta={"source": scenario.source, "n_ticks": n},
     )
+
+
+_FEW_OBSTACLES = 16
+"""Up to this many obstacles the per-tick collision test runs on floats; above
+it on arrays (10,000 far obstacles: about 0.1 ms a tick instead of 3 ms)."""
+
+_TRUTH_BLOCK_TICKS = 1000
+"""Ticks of obstacle truth computed at once (5 s at 200 Hz)."""
+
+
+class _Truth:
+    """Obstacle centres per tick, computed one block of ticks at a time."""
+
+    def __init__(self, obstacles, dt: float, n_ticks: int) -> None:
+        self._obstacles, self._dt, self._n = obstacles, dt, n_ticks + 1
+        self._blocks: list[np.ndarray] = []
+        self._rows: list[list] = []
+
+    def _block(self, b: int) -> int:
+        while len(self._blocks) <= b:
+            lo = len(self._blocks) * _TRUTH_BLOCK_TICKS
+            t = np.arange(lo, min(lo + _TRUTH_BLOCK_TICKS, self._n)) * self._dt
+            if self._obstacles:
+                blk = np.stack([ob.positions(t) for ob in self._obstacles], axis=1)
+            else:
+                blk = np.zeros((t.size, 0, 3))
+            self._blocks.append(blk)
+            self._rows.append(blk.tolist() if len(self._obstacles) <= _FEW_OBSTACLES else [])
+        return b
+
+    def centers(self, k: int) -> np.ndarray:
+        """Centres at tick ``k``, (M, 3), NED, m."""
+        b = self._block(k // _TRUTH_BLOCK_TICKS)
+        return self._blocks[b][k - b * _TRUTH_BLOCK_TICKS]
+
+    def rows(self, k: int) -> list:
+        """Centres at tick ``k`` as lists of floats (few obstacles only)."""
+        b = self._block(k // _TRUTH_BLOCK_TICKS)
+        return self._rows[b][k - b * _TRUTH_BLOCK_TICKS]
+
+    def log(self, n: int) -> np.ndarray:
+        """Centres of ticks 0 .. n-1, (n, M, 3); the blocks are released."""
+        self._block((n - 1) // _TRUTH_BLOCK_TICKS)
+        out = np.concatenate(self._blocks[: (n - 1) // _TRUTH_BLOCK_TICKS + 1], axis=0)[:n]
+        self._blocks, self._rows = [], []
+        return out
+
+
+def _log_tracks(tracker_out, truth_centers, n_obs, step_logs, tr_rows) -> None:
+    """Append one tracker step: its time, CL case and cluster count, and a row per
+    track with the index of the nearest true obstacle (scoring only)."""
+    step_t, step_case, step_ncl = step_logs
+    si = len(step_t)
+    step_t.append(tracker_out.time_s)
+    step_case.append(tracker_out.cl_case)
+    step_ncl.append(tracker_out.n_clusters)
+    for tr in tracker_out.tracks:
+        if n_obs:
+            truth = int(np.argmin(np.linalg.norm(truth_centers - tr.x[0:3], axis=1)))
+        else:
+            truth = -1
+        tr_rows.append((si, tr.id, tr.x, tr.P, tr.radius, tr.usable, truth, tr.measured_center))
 
 
 def _decision_row(
