@@ -412,6 +412,11 @@ class TrackingParams:
     regard (occlusion by another obstacle; needs the sensor position and
     range, see TrackManager), or while its cluster is too small for a sphere
     fit. 0 restores the paper's immediate removal."""
+    stale_scan_hold_s: float = 0.0
+    """With no scan delivered for this long, the Avoider holds position (its
+    setpoint is the vehicle's position: the position loop brakes) instead of
+    flying on old tracks, s; 0: never (the paper's pipeline). ``tube-safe``
+    sets it from ``TubeSafeParams.stale_scan_hold_s``."""
     fragment_surface_tol_m: float = 0.03
     """Clusters whose points all lie within this distance (or 4 fit RMS) of
     another cluster's fitted sphere surface are merged into it: rim returns
@@ -435,6 +440,7 @@ class TrackingParams:
             "trajectory_samples": (2, MAX_TRAJECTORY_SAMPLES, True),
             "max_coast_s": (0.0, MAX_TRACK_TIME_S, True),
             "fragment_surface_tol_m": (0.0, MAX_TRACK_DISTANCE_M, True),
+            "stale_scan_hold_s": (0.0, 10.0, True),
         })
         if self.center_estimator not in ("fit", "centroid"):
             raise ValueError(
@@ -709,6 +715,77 @@ class ORCAParams:
 
 
 @dataclass(frozen=True)
+class TubeSafeParams:
+    """``tube-safe``: the bounding tube with its measured weaknesses fixed
+    (:mod:`tubeavoid.guidance.tube_safe`). Every change has a switch (0 or
+    False turns it off) for the ablation; with all off the law is the paper's
+    tube plus the pipeline defaults."""
+
+    clearance_slack_m: float = 0.4
+    """Largest slack added to every r_s for building the tube and checking the
+    flights, m (0: off). Issue 14 measured a guidance-only 0.3 m slack cutting
+    margin violations from 35/40 to 6/40 encounters, and 0.5 m forcing escapes
+    where enlarged spheres overlapped; here the slack is also capped by the
+    current clearance (``slack_fraction``), which removes that failure."""
+    slack_fraction: float = 1.0
+    """The slack of obstacle j is at most this fraction of the vehicle's
+    clearance c_j from its r_s now, less 1 cm, so the vehicle is never inside
+    an inflated sphere; at 1, a vehicle already within the slack may only fly
+    paths that come no closer than it is."""
+    goal_path_threats: bool = True
+    """An obstacle is a threat also while the straight cruise flight to the goal
+    would enter its r_s (eq. 4 along that flight), not only along the current
+    velocity: avoidance is not released into a turn that cuts into r_s."""
+    lead_time_s: float = 0.3
+    """tau, s (0: off): the flight check starts where the vehicle will be after
+    carrying on at its current velocity for tau (velocity-loop time constant
+    1/5.125 s plus the 0.1 s tilt build-up of ``ControllerParams``)."""
+    min_lookahead_s: float = 1.5
+    """Least distance of a checked flight and of the aiming point, in seconds of
+    cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
+    square-root position loop brakes, so the vehicle keeps cruise speed."""
+    full_speed_escape: bool = True
+    """Inside an r_s, leave along the sampled direction that keeps the most
+    clearance at cruise speed, aiming ``escape_lead_s`` of cruise ahead, instead
+    of the tube's point 1 m beyond the surface (a crawl, issue 14)."""
+    escape_lead_s: float = 1.5
+    """Distance of the escape aiming point in seconds of cruise, s: beyond the
+    2.5 m from which the square-root position loop starts braking."""
+    escape_directions: int = 256
+    """Exit directions sampled on a Fibonacci sphere (about 13 degrees apart)."""
+    escape_horizon_s: float = 2.0
+    """Horizon of each sampled exit flight, s: 7 m at cruise, out of any r_s."""
+    escape_settle_s: float = 0.5
+    """Exit flights are scored from this time on, s: before it the vehicle is
+    still turning and no direction can do better."""
+    occlusion_coast_s: float = 2.0
+    """How long a converged, occluded track is flown on its prediction, s (the
+    tracker's ``max_coast_s`` for this law; 0: the pipeline's 1 s). Issue 14: a
+    near obstacle hid another for 1.4 s and its track was dropped."""
+    stale_scan_hold_s: float = 0.3
+    """With no scan for this long, hold position (brake) instead of flying on
+    old tracks, s (0: off; after PX4's collision prevention, which brakes on
+    stale range data): six lost scans at 20 Hz."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "clearance_slack_m": (0.0, 5.0, True), "slack_fraction": (0.0, 1.0, False),
+            "lead_time_s": (0.0, 2.0, True), "escape_lead_s": _POS,
+            "min_lookahead_s": (0.0, 10.0, True),
+            "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
+            "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
+        })
+        _check_int(self, "escape_directions")
+        if self.escape_directions < 6:
+            raise ValueError("TubeSafeParams.escape_directions must be >= 6")
+        if self.escape_settle_s >= self.escape_horizon_s:
+            raise ValueError("TubeSafeParams.escape_settle_s must be below escape_horizon_s")
+        for name in ("full_speed_escape", "goal_path_threats"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"TubeSafeParams.{name} must be true or false")
+
+
+@dataclass(frozen=True)
 class AllParams:
     """All parameter groups of one run."""
 
@@ -722,6 +799,7 @@ class AllParams:
     faults: FaultParams = field(default_factory=FaultParams)
     vo: VOParams = field(default_factory=VOParams)
     orca: ORCAParams = field(default_factory=ORCAParams)
+    tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
 
     def __post_init__(self) -> None:
         # The loop owns the rates: the scan period is sensor_every_ticks control
@@ -740,3 +818,88 @@ class AllParams:
         ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
         v = self.guidance.v_avg
         return self.control.cruise_speed_mps if v is None else v
+
+
+@dataclass(frozen=True)
+class GroundSegmentationParams:
+    """Ground segmentation of one scan (:func:`tubeavoid.perception.segment_ground`).
+
+    A plane is fitted to the points alone: RANSAC hypotheses (point triplets
+    whose normal is within ``max_tilt_deg`` of the vertical, plus horizontal
+    planes at the densest and the lowest dense height-histogram bins) scored
+    on a random subsample, refined by total least squares, then every point
+    at most ``max_height_m`` above the plane is ground. The ground is the
+    support of the scene: a plane with many points below it (the top of a
+    sphere, a roof seen from above) is not the ground.
+    """
+
+    max_height_m: float = 0.08
+    """A point at most this far above the fitted plane is ground, m (every
+    point below it too); with the sensor position known, also the
+    along-ray test of ``max_range_residual_m``. Range noise is along the ray,
+    so a ground point's height error is sigma |sin el| <= sigma: 0.08 m is 4
+    sigma of 0.02 m noise. Obstacles standing on the ground lose the points
+    of their lowest few centimetres; the lowest cap of a sphere resting on the
+    ground faces away from a sensor above it. Measured on 48 scans (ground
+    3/5/10 m below, flat or 3 degrees, noise 0 or 0.02 m, a resting sphere,
+    a pole 4-14 m tall at 4-14 m, a free sphere): at most 0.32 % of the
+    non-ground points taken as ground, at most 0.69 % of a pole, none of a
+    sphere, at most 7 ground points of about 85,000 left out."""
+    max_range_residual_m: float = 0.08
+    """With the sensor position known, a point above the plane is ground only
+    if it lies at most this far before the plane along its own ray, m (and at
+    most ``max_height_m`` above it). Range noise is along the ray, so this
+    is the natural test: 4 sigma of 0.02 m noise at every elevation, while a
+    point h above the ground seen at depression e lies h / sin(e) before the
+    plane: seen at 15 degrees, an obstacle standing on the ground loses only
+    its lowest 0.021 m instead of 0.08 m."""
+    fit_band_m: float = 0.25
+    """Half-width of the inlier band while hypotheses are scored and the
+    plane is refined, m: wider than ``max_height_m`` so that a hypothesis from
+    three noisy points (tilt error up to about 0.8 degrees at 17 m) still
+    collects the far ground."""
+    max_tilt_deg: float = 12.0
+    """Largest angle between the plane's normal and the vertical, degrees:
+    slopes of a few degrees pass with a margin, walls (90) never."""
+    min_points: int = 50
+    """Fewer points in the final band (within ``max_height_m`` of the plane):
+    no ground. Clutter planes of a few points are not the ground; the ground
+    3-10 m below returns tens of thousands."""
+    max_below_fraction: float = 0.05
+    """A plane with more points farther than ``fit_band_m`` below it than
+    this fraction of its inliers is not the ground (a sphere's top, a roof
+    seen from above). 5 %: 1000 clutter points per scan put about 400 below a
+    ground 3 m down, 0.5 % of its 86,000 returns."""
+    ransac_hypotheses: int = 64
+    """Triplets drawn. With 70 % of the points on the ground, a triplet is all
+    ground with probability 0.34: the chance that none of 64 is, 3e-12; the
+    histogram hypotheses cover a scan where the ground is a minority."""
+    sample_points: int = 1024
+    """Random subsample on which hypotheses are scored (with replacement);
+    the score's relative error is about 1 / sqrt(inliers)."""
+    refine_points: int = 8192
+    """Random subsample on which the plane is refined by total least squares;
+    its normal error is well under 0.01 degree at 0.02 m noise."""
+    refine_iterations: int = 3
+    """Total-least-squares passes in the ``fit_band_m`` band before the final
+    pass in the ``max_height_m`` band."""
+    seed: int = 0
+    """Seed of the sampler's own numpy Generator (no global random state):
+    the same points give the same segmentation."""
+
+    def __post_init__(self) -> None:
+        _check_int(self, "min_points", "ransac_hypotheses", "sample_points",
+                   "refine_points", "refine_iterations", "seed")
+        _check_ranges(self, {
+            "max_height_m": _POS, "max_range_residual_m": _POS, "fit_band_m": _POS,
+            "max_tilt_deg": (0.0, 45.0, False),
+            "min_points": (3, 1e12, True), "max_below_fraction": (0.0, 1.0, True),
+            "ransac_hypotheses": (1, 1e6, True), "sample_points": (3, 1e9, True),
+            "refine_points": (3, 1e9, True), "refine_iterations": (0, 100, True),
+            "seed": (0, 2**63 - 1, True),
+        })
+        if self.fit_band_m < self.max_height_m:
+            raise ValueError(
+                "GroundSegmentationParams.fit_band_m must be >= max_height_m, "
+                f"got {self.fit_band_m!r} < {self.max_height_m!r}"
+            )

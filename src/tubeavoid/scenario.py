@@ -56,6 +56,7 @@ from tubeavoid.params import (
     SimParams,
     TrackingParams,
     TubeParams,
+    TubeSafeParams,
     VehicleParams,
     VOParams,
 )
@@ -70,6 +71,7 @@ PARAM_TABLES: dict[str, type] = {
     "cone": ConeParams,
     "vo": VOParams,
     "orca": ORCAParams,
+    "tube_safe": TubeSafeParams,
     "sim": SimParams,
     "faults": FaultParams,
 }

@@ -436,7 +436,7 @@ _RULE_KEYS = {
                  "sphere_fit_min_points", "sphere_fit_max_center_std_m", "sphere_fit_max_rms_m",
                  "sphere_fit_max_radius_m", "initial_velocity_std_mps", "initial_accel_std_mps2",
                  "association_gate_m", "trajectory_samples", "max_coast_s",
-                 "fragment_surface_tol_m"],
+                 "fragment_surface_tol_m", "stale_scan_hold_s"],
     "faults": ["scan_dropout_prob", "latency_s", "clutter_points"],
 }
 
