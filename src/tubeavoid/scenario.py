@@ -84,9 +84,17 @@ grow with it (about 4 s of wall time per simulated second, issue 11)."""
 MAX_CONTROL_TICKS = 1_200_000
 """Most control steps in one run: ``MAX_DURATION_S`` at a tenth of the
 default 5 ms step. Bounds ``duration_s / sim.dt_s`` (per-tick logs)."""
-MAX_OBSTACLES = 1000
-"""Most obstacles in one scenario: the paper has 1 to 3, the campaign up to a
-few; every one is checked against the vehicle every tick."""
+MAX_OBSTACLES = 10_000
+"""Most obstacles in one scenario: the paper has 1 to 3, the campaign up to 50;
+10,000 far obstacles (a city's worth of markers, or a stress test) fly in about
+10 s for a 10 s flight, their truth computed in blocks and the collision test
+vectorised. Obstacles near the vehicle cost LiDAR and tracking time instead,
+which no count limit bounds well; see ``MAX_OBSTACLE_TICKS`` for memory."""
+MAX_OBSTACLE_TICKS = 100_000_000
+"""Most (obstacle, control step) pairs of one run: the run logs every
+obstacle's centre and separation at every tick (32 bytes a pair), so this
+bounds those logs at 3.2 GB: 10,000 obstacles for 50 s at 200 Hz, or 1,000 for
+500 s. Measured: 10,000 far obstacles over a 9.5 s flight peak at 1.6 GB RSS."""
 MAX_MANEUVERS = 100
 """Most acceleration changes of one obstacle: one every 6 s over
 ``MAX_DURATION_S``."""
@@ -286,7 +294,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         params = AllParams(**groups)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
-    _check_steps(duration, params)
+    _check_steps(duration, params, len(obstacles))
     description = _string(data, "description", "", required=False)
     notes = _string(data, "notes", "", required=False)
     for key, text in (("description", description), ("notes", notes)):
@@ -305,7 +313,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     )
 
 
-def _check_steps(duration: float, params: AllParams) -> None:
+def _check_steps(duration: float, params: AllParams, n_obstacles: int = 0) -> None:
     """Joint limits of the step size: tick count and stiffness (MAX_STEP_RATE)."""
     dt = params.sim.dt_s
     ticks = duration / dt
@@ -313,6 +321,13 @@ def _check_steps(duration: float, params: AllParams) -> None:
         raise ScenarioError(
             f"duration_s: {duration:g} s at sim.dt_s = {dt:g} s is {ticks:.3g} control steps, "
             f"above the limit of {MAX_CONTROL_TICKS:,}"
+        )
+    pairs = ticks * n_obstacles
+    if pairs > MAX_OBSTACLE_TICKS:
+        raise ScenarioError(
+            f"duration_s: {duration:g} s at sim.dt_s = {dt:g} s with {n_obstacles} obstacles "
+            f"logs {pairs:.3g} obstacle-steps, above the limit of {MAX_OBSTACLE_TICKS:,} "
+            f"(shorten the run or use fewer obstacles)"
         )
     v_avg = params.guidance_speed_mps  # guidance.v_avg, else the cruise speed
     if v_avg < MIN_CRUISE_SPEED_MPS:

@@ -543,3 +543,13 @@ def test_packaged_and_round_tripped_scenarios_stay_valid():
         s = load_scenario(name)
         back = scenario_from_dict(tomllib.loads(scenario_to_toml(s)))
         assert back.duration_s == s.duration_s <= S.MAX_DURATION_S
+
+
+def test_obstacle_steps_limit_bounds_the_truth_log():
+    """Every obstacle's centre is logged every tick: obstacles x steps is capped."""
+    base = {"name": "x", "uav": {"position": [0, 0, 0], "goal": [30, 0, 0]}}
+    obstacles = [{"radius": 1.0, "position": [500.0 + k, 500.0, 0.0]} for k in range(10_000)]
+    ok = scenario_from_dict({**base, "duration_s": 50.0, "obstacles": obstacles})
+    assert len(ok.obstacles) == 10_000  # 10,000 x 10,000 steps: at the limit
+    with pytest.raises(ScenarioError, match=r"duration_s: .*obstacle-steps, above the limit"):
+        scenario_from_dict({**base, "duration_s": 50.5, "obstacles": obstacles})
