@@ -21,7 +21,7 @@ import pytest
 import tubeavoid.reproduce.run
 import tubeavoid.sim
 from tubeavoid.cli import main
-from tubeavoid.params import FaultParams
+from tubeavoid.params import MAX_LATENCY_S, FaultParams
 
 KINEMATIC = "tubeavoid.campaign.trial:kinematic_trial"
 
@@ -147,7 +147,7 @@ def test_generator_flags_are_bounded_before_any_work(tmp_path, capsys, flag, val
 
 def test_fault_flags_take_values_at_the_bound(tmp_path, capsys):
     rc, _, err = _main(capsys, *COMMANDS["campaign"], "--n", "1", "--algorithms", "none",
-                       "--latency", "10", "--out", str(tmp_path / "c"))
+                       "--latency", str(MAX_LATENCY_S), "--out", str(tmp_path / "c"))
     assert rc == 0, err
 
 

@@ -256,8 +256,9 @@ LIMITS = [
                                      for k in range(100)],
      [{"t_s": 0.1 * k, "acceleration": [0.0, 0.0, 0.0]} for k in range(101)],
      "obstacles[0].maneuvers", "100"),
-    (["obstacles"], [_obstacle_with(position=[L, L, float(k)]) for k in range(1000)],
-     [_obstacle_with(position=[L, L, float(k)]) for k in range(1001)], "obstacles", "1000"),
+    (["obstacles"], [_obstacle_with(position=[L, L, float(k % 1000)]) for k in range(10_000)],
+     [_obstacle_with(position=[L, L, float(k % 1000)]) for k in range(10_001)], "obstacles",
+     "10000"),
     (["name"], "n" * 100, "n" * 101, "name", "100"),
     (["notes"], "x" * 100_000, "x" * 100_001, "notes", "100000"),
     (["sensor"], {"azimuth_resolution_deg": 0.1, "elevation_resolution_deg": 0.1},
@@ -548,7 +549,7 @@ def test_packaged_and_round_tripped_scenarios_stay_valid():
 def test_obstacle_steps_limit_bounds_the_truth_log():
     """Every obstacle's centre is logged every tick: obstacles x steps is capped."""
     base = {"name": "x", "uav": {"position": [0, 0, 0], "goal": [30, 0, 0]}}
-    obstacles = [{"radius": 1.0, "position": [500.0 + k, 500.0, 0.0]} for k in range(10_000)]
+    obstacles = [{"radius": 1.0, "position": [500.0 + 0.5 * k, 500.0, 0.0]} for k in range(10_000)]
     ok = scenario_from_dict({**base, "duration_s": 50.0, "obstacles": obstacles})
     assert len(ok.obstacles) == 10_000  # 10,000 x 10,000 steps: at the limit
     with pytest.raises(ScenarioError, match=r"duration_s: .*obstacle-steps, above the limit"):
