@@ -45,6 +45,11 @@ class RunResult:
     Per estimate given to guidance (E): ``est_dec`` (index into decisions),
     ``est_track_id``, ``est_position``, ``est_velocity``, ``est_acceleration``,
     ``est_radius``.
+    Candidates per decision (optional, empty when the loop did not log them):
+    ``dec_cand_offsets`` (G + 1,) int, decision ``g`` owns rows
+    ``dec_cand_offsets[g]:dec_cand_offsets[g + 1]`` of ``dec_cand_points``
+    (C, 3) every candidate before pruning (NED, m) and ``dec_cand_kept`` (C,)
+    bool, True for a candidate that passed the pruning check.
     """
 
     scenario: str
@@ -97,6 +102,9 @@ class RunResult:
     est_acceleration: np.ndarray
     est_radius: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    dec_cand_offsets: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    dec_cand_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    dec_cand_kept: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     # ------------------------------------------------------------------ io
     def save(self, path: str | Path) -> Path:

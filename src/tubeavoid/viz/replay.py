@@ -1,0 +1,912 @@
+"""Interactive 3-D replay of a run: one self-contained HTML file (plotly, offline).
+
+The page holds plotly.js inlined (no network, no server) and one plotly figure
+with two panels:
+
+- a 3-D scene in the NED world frame drawn with the altitude ``-z`` up
+  (display axes: north ``x``, east ``y`` drawn reversed so that the view is
+  not mirrored, altitude ``-z``; metres, equal scale): the vehicle's path and
+  its position now, each obstacle's true sphere and its ``r_s`` sphere
+  (radius + safety margin; centred on the track estimate with the estimated
+  radius when a track of that obstacle is live, else on the truth, drawn
+  fainter), the track estimates, the current scan's LiDAR points, the
+  candidates of the current guidance decision (kept and pruned, when the run
+  logged them) and its aiming point, and the goal;
+- the separation (vehicle centre to obstacle surface) against time with a
+  cursor at the current time, the safety margin and body radius lines, and
+  the event markers of :func:`tubeavoid.sim.events.extract_events` (the same
+  extraction as ``REPRODUCTION.md``).
+
+A time slider and play buttons (0.5x, 1x real time, 4x) drive both panels; the
+3-D view rotates freely and keeps its camera while playing.
+
+Decimation (what a frame holds):
+
+- frames: one every ``1 / frame_rate_hz`` s of simulated time (10 Hz by
+  default, the last tick always included); at most ``max_frames`` frames, the
+  step growing for long runs;
+- LiDAR points: the run does not log them, so the scan in force at each frame
+  (the last one at or before the frame time) is regenerated with
+  :func:`tubeavoid.world.lidar_scan` from the logged vehicle position and
+  obstacle centres at the scan tick, without range noise, per-point dropout or
+  clutter (those draw random numbers the log does not hold). For a noise-free
+  run this is exactly the scan the vehicle saw; the page states how many
+  regenerated scans match the logged per-obstacle point counts. A scan lost to
+  whole-scan dropout is drawn as no points. At most ``max_scan_points``
+  points per scan: every ``ceil(n / max_scan_points)``-th point in ray order,
+  which keeps the angular coverage;
+- spheres: a latitude/longitude mesh of ``SPHERE_LON x SPHERE_LAT`` cells;
+  coordinates are rounded to 1 cm;
+- obstacles: all of them up to ``max_obstacles``, else the ``max_obstacles``
+  with the smallest minimum separation (scenario order kept);
+- the separation curves: at most about 2000 samples per obstacle, the tick of
+  each minimum kept.
+
+The page reads ``#frame=N`` from its URL at load and starts at frame ``N``. It
+records uncaught errors and ``console.error``/``console.warn`` calls, and
+writes its state (frames, traces, current frame, errors, load time) as JSON
+into ``<pre id="replay-status">`` for tests and headless checks.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tubeavoid.params import LidarParams
+from tubeavoid.sim.events import Event, extract_events
+from tubeavoid.sim.result import RunResult
+from tubeavoid.viz.animation import frame_ticks
+from tubeavoid.viz.figures import OBSTACLE_COLORS, RUN_COLORS
+
+__all__ = [
+    "FRAME_RATE_HZ",
+    "MAX_FRAMES",
+    "MAX_SCAN_POINTS",
+    "MAX_OBSTACLES",
+    "SPHERE_LON",
+    "SPHERE_LAT",
+    "EVENT_MARKERS",
+    "ReplayInfo",
+    "replay_ticks",
+    "shown_obstacles",
+    "unit_sphere",
+    "scenario_lidar",
+    "regenerate_scans",
+    "decimate_points",
+    "decision_candidates",
+    "build_replay",
+    "replay_html",
+    "write_replay",
+]
+
+FRAME_RATE_HZ = 10.0
+"""Frames per simulated second (a Sim II run: about 110 frames)."""
+
+MAX_FRAMES = 600
+"""Upper bound on the frames of one replay (long runs get a longer step)."""
+
+MAX_SCAN_POINTS = 300
+"""Upper bound on the LiDAR points drawn per scan."""
+
+MAX_OBSTACLES = 12
+"""Upper bound on the obstacles drawn (the closest approaches are kept)."""
+
+SPHERE_LON, SPHERE_LAT = 16, 9
+"""Longitude and latitude cells of the sphere meshes (128 + 2 vertices)."""
+
+EVENT_MARKERS = {
+    "detected": ("circle-open", "detected"),
+    "estimate_used": ("square", "estimate used"),
+    "min_separation": ("star", "min separation"),
+}
+"""Obstacle events drawn on the separation curves: key -> (marker symbol, label)."""
+
+VEHICLE_EVENTS = {
+    "avoid_start": "avoid start",
+    "avoid_end": "avoid end",
+    "goal": "goal",
+    "collision": "collision",
+}
+"""Vehicle-level events drawn as vertical lines on the separation plot: key -> label."""
+
+_NED_TO_PLOT = np.array([1.0, 1.0, -1.0])  # (north, east, down) -> (north, east, altitude)
+_CM = 2  # decimals of the coordinates written, m
+
+
+@dataclass(frozen=True)
+class ReplayInfo:
+    """What :func:`write_replay` wrote.
+
+    Attributes
+    ----------
+    path : Path
+        The HTML file.
+    size_bytes : int
+        Its size, bytes.
+    n_frames : int
+        Animation frames.
+    n_traces : int
+        Traces of the figure (static and animated).
+    trace_names : tuple of str
+        Name of each trace, in figure order.
+    animated : tuple of int
+        Indices of the traces each frame updates.
+    frame_times : ndarray
+        Simulated time of each frame, s.
+    obstacles : tuple of int
+        Obstacle indices drawn (scenario order).
+    scans_checked : int
+        Regenerated scans compared with the logged per-obstacle point counts.
+    scans_matching : int
+        How many of them matched exactly.
+    """
+
+    path: Path
+    size_bytes: int
+    n_frames: int
+    n_traces: int
+    trace_names: tuple[str, ...]
+    animated: tuple[int, ...]
+    frame_times: np.ndarray
+    obstacles: tuple[int, ...]
+    scans_checked: int
+    scans_matching: int
+
+
+# ---------------------------------------------------------------- sampling
+def replay_ticks(
+    result: RunResult, frame_rate_hz: float = FRAME_RATE_HZ, max_frames: int = MAX_FRAMES
+) -> np.ndarray:
+    """Tick indices of the frames: every ``1 / frame_rate_hz`` s, at most ``max_frames``.
+
+    Parameters
+    ----------
+    result : RunResult
+    frame_rate_hz : float
+        Frames per simulated second (> 0).
+    max_frames : int
+        Upper bound on the number of frames (>= 2).
+
+    Returns
+    -------
+    ndarray of int
+        Increasing tick indices, first 0 and last the final tick.
+    """
+    if not frame_rate_hz > 0.0:
+        raise ValueError(f"frame_rate_hz must be positive, got {frame_rate_hz}")
+    if max_frames < 2:
+        raise ValueError(f"max_frames must be at least 2, got {max_frames}")
+    last = result.t.size - 1
+    if last <= 0:
+        return np.zeros(1, dtype=int)
+    every = max(1, int(round(1.0 / (frame_rate_hz * result.dt))))
+    if math.ceil(last / every) + 1 > max_frames:
+        every = math.ceil(last / (max_frames - 1))
+    return frame_ticks(result, every * result.dt)
+
+
+def shown_obstacles(result: RunResult, max_obstacles: int = MAX_OBSTACLES) -> np.ndarray:
+    """Obstacles drawn: all when few, else those with the smallest minimum separation.
+
+    Returns
+    -------
+    ndarray of int
+        Obstacle indices in scenario order.
+    """
+    n = len(result.radii)
+    if n <= max_obstacles:
+        return np.arange(n)
+    closest = np.argsort(result.separation.min(axis=0), kind="stable")[:max_obstacles]
+    return np.sort(closest)
+
+
+def unit_sphere(n_lon: int = SPHERE_LON, n_lat: int = SPHERE_LAT) -> tuple[np.ndarray, np.ndarray]:
+    """Latitude/longitude triangle mesh of the unit sphere.
+
+    Returns
+    -------
+    vertices : ndarray, shape (V, 3)
+        Unit vectors; V = n_lon (n_lat - 1) + 2 (the two poles last).
+    faces : ndarray, shape (F, 3), int
+        Vertex indices of each triangle, outward-facing; F = 2 n_lon (n_lat - 1).
+    """
+    if n_lon < 3 or n_lat < 2:
+        raise ValueError("a sphere mesh needs n_lon >= 3 and n_lat >= 2")
+    theta = np.pi * np.arange(1, n_lat) / n_lat  # polar angle of the rings
+    phi = 2.0 * np.pi * np.arange(n_lon) / n_lon
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    ring = np.stack(
+        [st * np.cos(phi), st * np.sin(phi), np.broadcast_to(ct, (n_lat - 1, n_lon))], axis=2
+    ).reshape(-1, 3)
+    vertices = np.vstack([ring, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
+    north, south = len(ring), len(ring) + 1
+    faces = []
+    for j in range(n_lon):
+        jn = (j + 1) % n_lon
+        faces.append((north, j, jn))
+        last = (n_lat - 2) * n_lon
+        faces.append((south, last + jn, last + j))
+        for i in range(n_lat - 2):
+            a, b = i * n_lon + j, i * n_lon + jn
+            c, d = a + n_lon, b + n_lon
+            faces.extend([(a, c, b), (b, c, d)])
+    return vertices, np.array(faces, dtype=int)
+
+
+def scenario_lidar(result: RunResult) -> LidarParams:
+    """The LiDAR parameters of the run's scenario, noise-free.
+
+    Loaded from ``result.meta["source"]`` (``packaged:NAME`` or a TOML path)
+    when it still loads and has the run's sensor range; else the default
+    :class:`LidarParams` with the run's range.
+    """
+    from tubeavoid.scenario import ScenarioError, load_scenario
+
+    source = str(result.meta.get("source", ""))
+    name = source.removeprefix("packaged:") if source else result.scenario
+    params = LidarParams(range_m=result.sensor_range_m)
+    try:
+        loaded = load_scenario(name).params.sensor
+    except (ScenarioError, OSError, ValueError):
+        loaded = None
+    if loaded is not None and loaded.range_m == result.sensor_range_m:
+        params = loaded
+    return replace(params, range_noise_std_m=0.0, dropout_prob=0.0)
+
+
+def decimate_points(points: np.ndarray, max_points: int = MAX_SCAN_POINTS) -> np.ndarray:
+    """Every ``ceil(n / max_points)``-th point (ray order): at most ``max_points`` rows."""
+    n = len(points)
+    if max_points <= 0:
+        return points[:0]
+    if n <= max_points:
+        return points
+    return points[:: math.ceil(n / max_points)]
+
+
+def regenerate_scans(
+    result: RunResult, scan_indices: np.ndarray, lidar: LidarParams
+) -> tuple[dict[int, np.ndarray], int]:
+    """Regenerate the LiDAR points of some scans, noise-free, from the logged state.
+
+    Parameters
+    ----------
+    result : RunResult
+    scan_indices : array_like of int
+        Scan rows (into ``result.scan_t``) to regenerate.
+    lidar : LidarParams
+        Sensor parameters; noise and dropout must be zero.
+
+    Returns
+    -------
+    points : dict
+        Scan index -> (N, 3) points, NED, m (ray order).
+    matching : int
+        Scans whose per-obstacle point counts equal the logged
+        ``scan_points_per_obstacle`` row.
+    """
+    from tubeavoid.world.lidar import lidar_scan
+
+    if lidar.range_noise_std_m or lidar.dropout_prob:
+        raise ValueError("regenerate_scans needs a noise-free LidarParams")
+    out: dict[int, np.ndarray] = {}
+    matching = 0
+    n_obs = len(result.radii)
+    for s in np.unique(np.asarray(scan_indices, dtype=int)):
+        k = int(np.clip(round(result.scan_t[s] / result.dt), 0, result.t.size - 1))
+        scan = lidar_scan(result.position[k], result.obstacle_centers[k], result.radii, lidar,
+                          time_s=float(result.scan_t[s]))
+        hits = scan.hit_index[scan.hit_index >= 0]
+        counts = np.bincount(hits, minlength=n_obs)[:n_obs]
+        matching += int(np.array_equal(counts, result.scan_points_per_obstacle[s]))
+        out[int(s)] = scan.points
+    return out, matching
+
+
+def decision_candidates(result: RunResult, g: int) -> tuple[np.ndarray, np.ndarray]:
+    """Candidates of decision ``g`` and their kept flags (empty when not logged).
+
+    Returns
+    -------
+    points : ndarray, shape (C, 3)
+        Candidate points, NED, m.
+    kept : ndarray, shape (C,), bool
+        True for a candidate that passed the pruning check.
+
+    Raises
+    ------
+    ValueError
+        The candidate arrays are inconsistent with the decisions.
+    """
+    off = np.asarray(result.dec_cand_offsets)
+    if off.size == 0:
+        return np.zeros((0, 3)), np.zeros(0, dtype=bool)
+    n_dec = result.dec_t.size
+    pts, kept = np.asarray(result.dec_cand_points), np.asarray(result.dec_cand_kept, dtype=bool)
+    if off.size != n_dec + 1 or off[0] != 0 or off[-1] != len(pts) or len(kept) != len(pts):
+        raise ValueError(
+            f"dec_cand_offsets ({off.size} entries, last {off[-1]}) do not fit {n_dec} "
+            f"decisions and {len(pts)} candidates ({len(kept)} kept flags)"
+        )
+    if np.any(np.diff(off) < 0):
+        raise ValueError("dec_cand_offsets must be non-decreasing")
+    lo, hi = int(off[g]), int(off[g + 1])
+    return pts[lo:hi], kept[lo:hi]
+
+
+# ------------------------------------------------------------------ figure
+def _num(a: np.ndarray) -> list:
+    """Rounded coordinates as a JSON list, NaN as null (a gap for plotly)."""
+    a = np.round(np.asarray(a, dtype=float), _CM)
+    return [None if not math.isfinite(v) else v for v in a.tolist()]
+
+
+def _xyz(points_ned: np.ndarray) -> dict[str, list]:
+    p = np.asarray(points_ned, dtype=float).reshape(-1, 3) * _NED_TO_PLOT
+    return {"x": _num(p[:, 0]), "y": _num(p[:, 1]), "z": _num(p[:, 2])}
+
+
+def _last_at_or_before(times: np.ndarray, t: float) -> int:
+    """Index of the last entry of sorted ``times`` at or before ``t`` (-1: none)."""
+    return int(np.searchsorted(times, t + 1e-9, side="right")) - 1
+
+
+def _rs_sphere(result: RunResult, j: int, k: int, step: int, rows: np.ndarray) -> tuple:
+    """Centre (NED), radius, opacity and label of obstacle j's r_s sphere at tick k."""
+    margin = result.safety_margin_m
+    if step >= 0 and rows.size:
+        mine = rows[result.track_truth_index[rows] == j]
+        if mine.size:
+            usable = mine[result.track_usable[mine].astype(bool)]
+            pick = (usable if usable.size else mine)
+            r = pick[np.argmin(result.track_id[pick])]
+            rad = float(result.track_radius[r]) + margin
+            state = "usable" if result.track_usable[r] else "not yet usable"
+            return (result.track_x[r, 0:3], rad, 0.2,
+                    f"r_s = {rad:.2f} m from track {int(result.track_id[r])} ({state})")
+    rad = float(result.radii[j]) + margin
+    return (result.obstacle_centers[k, j], rad, 0.07, f"r_s = {rad:.2f} m from truth (no track)")
+
+
+def _status_line(result: RunResult, t: float, k: int, step: int, g: int,
+                 n_cand: int, n_pruned: int) -> str:
+    parts = [f"<b>{result.scenario} / {result.algorithm}</b>", f"t = {t:.2f} s"]
+    if result.separation.shape[1]:
+        parts.append(f"separation {float(result.separation[k].min()):.2f} m")
+    if step >= 0 and result.step_cl_case.size:
+        parts.append(str(result.step_cl_case[step]))
+    if g >= 0:
+        if result.dec_avoid[g]:
+            src = int(result.dec_source_track[g])
+            what = f"avoiding (aim from track {src})" if src >= 0 else "avoiding"
+            fb = str(result.dec_fallback[g])
+            if fb:
+                what += f", fallback {fb}"
+            n_all = int(result.dec_n_candidates[g])
+            what += f", {n_all} candidates, {int(result.dec_n_pruned[g])} pruned"
+            if n_cand:
+                what += f" ({n_cand} drawn, {n_pruned} of them pruned)"
+            parts.append(what)
+        else:
+            parts.append("flying to the goal")
+    if result.collision_time_s is not None and t >= result.collision_time_s - 1e-9:
+        parts.append("<b>collision</b>")
+    if result.goal_time_s is not None and t >= result.goal_time_s - 1e-9:
+        parts.append("goal reached")
+    return " · ".join(parts)
+
+
+def _scene_box(result: RunResult, shown: np.ndarray, ticks: np.ndarray) -> tuple:
+    """Ranges of the 3-D axes (plot coordinates, m).
+
+    The box holds the path, the goal and every drawn obstacle's r_s sphere at
+    the frames at which that obstacle is within the sensor range (an obstacle
+    farther away leaves the box, plotly clips it), plus 1 m.
+    """
+    parts = [result.position[ticks], result.goal[None, :]]
+    for j in shown:
+        near = ticks[result.separation[ticks, j] <= result.sensor_range_m]
+        if near.size:
+            r = result.radii[j] + result.safety_margin_m
+            c = result.obstacle_centers[near, j]
+            parts += [c - r, c + r]
+    pts = np.vstack(parts) * _NED_TO_PLOT
+    return pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+
+
+def build_replay(
+    result: RunResult,
+    *,
+    lidar: LidarParams | None = None,
+    frame_rate_hz: float = FRAME_RATE_HZ,
+    max_frames: int = MAX_FRAMES,
+    max_scan_points: int = MAX_SCAN_POINTS,
+    max_obstacles: int = MAX_OBSTACLES,
+    title: str | None = None,
+) -> dict[str, Any]:
+    """The replay's plotly figure as a JSON-ready dict, and what it holds.
+
+    Parameters
+    ----------
+    result : RunResult
+        The run.
+    lidar : LidarParams, optional
+        Sensor parameters to regenerate the scans with (noise and dropout are
+        ignored); default :func:`scenario_lidar`.
+    frame_rate_hz, max_frames, max_scan_points, max_obstacles
+        Decimation (module docstring).
+    title : str, optional
+        Page title; default ``"<scenario> / <algorithm>"``.
+
+    Returns
+    -------
+    dict
+        ``figure`` (``data``, ``layout``, ``frames``: plotly's figure schema),
+        ``names`` (trace names), ``animated`` (indices of the traces each frame
+        updates), ``frame_times`` (s), ``obstacles`` (drawn), ``scans_checked``,
+        ``scans_matching``, ``title``, ``note`` (how the page was made).
+    """
+    lidar = scenario_lidar(result) if lidar is None else replace(
+        lidar, range_noise_std_m=0.0, dropout_prob=0.0)
+    ticks = replay_ticks(result, frame_rate_hz, max_frames)
+    times = result.t[ticks]
+    shown = shown_obstacles(result, max_obstacles)
+    title = title or f"{result.scenario} / {result.algorithm}"
+    margin, body_r = result.safety_margin_m, result.body_radius_m
+    verts, faces = unit_sphere()
+    pos = result.position
+
+    # which scan, tracker step and decision are in force at each frame
+    scan_of = np.array([_last_at_or_before(result.scan_t, t) for t in times], dtype=int)
+    step_of = np.array([_last_at_or_before(result.step_t, t) for t in times], dtype=int)
+    dec_of = np.array([_last_at_or_before(result.dec_t, t) for t in times], dtype=int)
+    wanted = scan_of[(scan_of >= 0)]
+    wanted = wanted[~result.scan_lost[wanted].astype(bool)] if wanted.size else wanted
+    scans, matching = regenerate_scans(result, wanted, lidar)
+
+    data: list[dict] = []
+    names: list[str] = []
+    animated: list[int] = []
+
+    def add(trace: dict, dynamic: bool = False) -> int:
+        data.append(trace)
+        names.append(trace["name"])
+        if dynamic:
+            animated.append(len(data) - 1)
+        return len(data) - 1
+
+    uav_color = RUN_COLORS[0]
+    stride = max(1, math.ceil(pos.shape[0] / 2000))
+    path_ticks = np.unique(np.append(np.arange(0, pos.shape[0], stride), pos.shape[0] - 1))
+    add({"type": "scatter3d", "name": "path (whole run)", "mode": "lines",
+         **_xyz(pos[path_ticks]), "line": {"color": "#9db7dc", "width": 2},
+         "hoverinfo": "skip", "legendgroup": "uav"})
+    obs_path = []
+    for j in shown:
+        obs_path.append(result.obstacle_centers[ticks, j])
+        obs_path.append(np.full((1, 3), np.nan))
+    obs_path_arr = np.vstack(obs_path) if obs_path else np.zeros((0, 3))
+    add({"type": "scatter3d", "name": "obstacle centre paths", "mode": "lines",
+         **_xyz(obs_path_arr), "line": {"color": "#999999", "width": 2, "dash": "dot"},
+         "hoverinfo": "skip", "connectgaps": False})
+    add({"type": "scatter3d", "name": "goal", "mode": "markers", **_xyz(result.goal),
+         "marker": {"symbol": "diamond", "size": 7, "color": "gold",
+                    "line": {"color": "black", "width": 1}},
+         "hovertemplate": "goal<extra></extra>"})
+
+    i_flown = add({"type": "scatter3d", "name": "flown path", "mode": "lines",
+                   "line": {"color": uav_color, "width": 5}, "hoverinfo": "skip",
+                   "legendgroup": "uav", **_xyz(pos[:1])}, dynamic=True)
+    i_uav = add({"type": "scatter3d", "name": "vehicle", "mode": "markers",
+                 "marker": {"size": 6, "color": uav_color, "line": {"color": "black", "width": 1}},
+                 "hovertemplate": "vehicle %{text}<extra></extra>", "text": [""],
+                 "legendgroup": "uav", **_xyz(pos[:1])}, dynamic=True)
+    mesh = {"type": "mesh3d", "i": faces[:, 0].tolist(), "j": faces[:, 1].tolist(),
+            "k": faces[:, 2].tolist(), "flatshading": False, "showscale": False,
+            "lighting": {"ambient": 0.6, "diffuse": 0.6, "specular": 0.1},
+            "hoverinfo": "text"}
+    i_true, i_rs = [], []
+    for j in shown:
+        color = OBSTACLE_COLORS[int(j) % len(OBSTACLE_COLORS)]
+        i_true.append(add({**mesh, "name": f"obstacle {j + 1}", "color": color, "opacity": 0.6,
+                           "showlegend": True, "legendgroup": f"obs{j}",
+                           "hovertext": f"obstacle {j + 1}: r = {result.radii[j]:.2f} m",
+                           "x": [], "y": [], "z": []}, dynamic=True))
+        i_rs.append(add({**mesh, "name": f"r_s {j + 1}", "color": color, "opacity": 0.1,
+                         "showlegend": False, "legendgroup": f"obs{j}", "hovertext": "",
+                         "x": [], "y": [], "z": []}, dynamic=True))
+    i_est = add({"type": "scatter3d", "name": "track estimates", "mode": "markers",
+                 "marker": {"size": 4, "color": "black", "symbol": []},
+                 "hovertemplate": "%{text}<extra></extra>", "text": [],
+                 "x": [], "y": [], "z": []}, dynamic=True)
+    i_pts = add({"type": "scatter3d", "name": "LiDAR points (scan)", "mode": "markers",
+                 "marker": {"size": 1.6, "color": "#333333"}, "hoverinfo": "skip",
+                 "x": [], "y": [], "z": []}, dynamic=True)
+    i_kept = add({"type": "scatter3d", "name": "candidates kept", "mode": "markers",
+                  "marker": {"size": 3, "color": "#1a9850", "symbol": "circle"},
+                  "hovertemplate": "candidate (kept)<extra></extra>",
+                  "x": [], "y": [], "z": []}, dynamic=True)
+    i_pruned = add({"type": "scatter3d", "name": "candidates pruned", "mode": "markers",
+                    "marker": {"size": 3, "color": "#d73027", "symbol": "x"},
+                    "hovertemplate": "candidate (pruned)<extra></extra>",
+                    "x": [], "y": [], "z": []}, dynamic=True)
+    i_aim = add({"type": "scatter3d", "name": "aiming point", "mode": "lines+markers",
+                 "line": {"color": "black", "width": 2, "dash": "dash"},
+                 "marker": {"size": [0, 6], "color": "black", "symbol": "cross"},
+                 "hovertemplate": "aiming point<extra></extra>",
+                 "x": [], "y": [], "z": []}, dynamic=True)
+
+    # separation panel (xaxis / yaxis, second legend): static curves, lines and events
+    panel2d = {"xaxis": "x", "yaxis": "y", "legend": "legend2"}
+    sep = result.separation
+    s_stride = max(1, math.ceil(result.t.size / 2000))
+    y_hi = result.sensor_range_m + 1.0
+    y_lo = min(0.0, float(sep.min()) - 0.2) if sep.size else 0.0
+    for j in shown:
+        idx = np.unique(np.concatenate([np.arange(0, result.t.size, s_stride),
+                                        [int(np.argmin(sep[:, j])), result.t.size - 1]]))
+        add({"type": "scatter", "name": f"separation {j + 1}", "mode": "lines",
+             "x": _num(result.t[idx]), "y": _num(sep[idx, j]), **panel2d,
+             "line": {"color": OBSTACLE_COLORS[int(j) % len(OBSTACLE_COLORS)], "width": 2},
+             "legendgroup": f"obs{j}", "showlegend": False,
+             "hovertemplate": f"obstacle {j + 1}: %{{y:.2f}} m at %{{x:.2f}} s<extra></extra>"})
+    t_end = float(result.t[-1])
+    for label, y, color, dash in ((f"safety margin {margin:g} m", margin, "#444444", "dash"),
+                                  (f"body radius {body_r:g} m", body_r, "#c7282d", "dot")):
+        add({"type": "scatter", "name": label, "mode": "lines", "x": [0.0, t_end], "y": [y, y],
+             **panel2d, "line": {"color": color, "width": 1.5, "dash": dash},
+             "hoverinfo": "name"})
+    events = extract_events(result)
+    for key, (symbol, label) in EVENT_MARKERS.items():
+        ex, ey, txt, col = [], [], [], []
+        for e in events:
+            if e.key != key or e.time_s is None or e.obstacle not in set(shown.tolist()):
+                continue
+            k = int(np.clip(round(e.time_s / result.dt), 0, result.t.size - 1))
+            ex.append(e.time_s)
+            ey.append(float(sep[k, e.obstacle]) if e.value is None else e.value)
+            txt.append(f"obstacle {e.obstacle + 1}: {label} at {e.time_s:.2f} s"
+                       + (f", {e.value:.2f} m" if e.value is not None else ""))
+            col.append(OBSTACLE_COLORS[e.obstacle % len(OBSTACLE_COLORS)])
+        add({"type": "scatter", "name": label, "mode": "markers", "x": _num(np.array(ex)),
+             "y": _num(np.array(ey)), **panel2d, "text": txt,
+             "hovertemplate": "%{text}<extra></extra>",
+             "marker": {"symbol": symbol, "size": 10, "color": col or "black",
+                        "line": {"color": "black", "width": 1}}})
+    vx, vy, annotations = [], [], []
+    for e in _vehicle_events(events):
+        vx += [e.time_s, e.time_s, None]
+        vy += [y_lo, y_hi, None]
+        annotations.append({"x": e.time_s, "y": 1.0, "xref": "x", "yref": "y domain",
+                            "text": VEHICLE_EVENTS[e.key], "showarrow": False,
+                            "textangle": -90, "xanchor": "right", "yanchor": "top",
+                            "font": {"size": 10, "color": "#555555"}})
+    add({"type": "scatter", "name": "avoidance / goal / collision", "mode": "lines",
+         "x": vx, "y": vy, **panel2d,
+         "line": {"color": "#777777", "width": 1, "dash": "dot"}, "hoverinfo": "skip"})
+    i_cursor = add({"type": "scatter", "name": "now", "mode": "lines", "x": [0.0, 0.0],
+                    "y": [y_lo, y_hi], **panel2d, "hoverinfo": "skip",
+                    "line": {"color": "black", "width": 2}, "showlegend": False}, dynamic=True)
+
+    # frames: the animated traces only, in ``animated`` order
+    frames = []
+    tracks_step = np.asarray(result.track_step)
+    for f, (k, t) in enumerate(zip(ticks.tolist(), times.tolist(), strict=True)):
+        k = int(k)
+        step, g, s = int(step_of[f]), int(dec_of[f]), int(scan_of[f])
+        upd: dict[int, dict] = {}
+        flown = ticks[: f + 1]
+        flown = np.append(flown[:: max(1, math.ceil(flown.size / 150))], k)
+        upd[i_flown] = _xyz(pos[flown])
+        upd[i_uav] = {**_xyz(pos[k]), "text": [f"t = {t:.2f} s, speed "
+                                               f"{np.linalg.norm(result.velocity[k]):.2f} m/s"]}
+        rows = np.arange(0)
+        if step >= 0 and tracks_step.size:
+            lo, hi = np.searchsorted(tracks_step, [step, step + 1])
+            rows = np.arange(lo, hi)
+        for n, j in enumerate(shown):
+            upd[i_true[n]] = _xyz(result.obstacle_centers[k, j] + result.radii[j] * verts)
+            centre, rad, opacity, label = _rs_sphere(result, int(j), k, step, rows)
+            upd[i_rs[n]] = {**_xyz(centre + rad * verts), "opacity": opacity, "hovertext": label}
+        est_txt = [
+            f"track {int(result.track_id[r])} ({'usable' if result.track_usable[r] else 'new'}), "
+            f"r = {result.track_radius[r]:.2f} m, "
+            f"|v| = {np.linalg.norm(result.track_x[r, 3:6]):.2f} m/s" for r in rows]
+        symbols = ["diamond" if result.track_usable[r] else "circle-open" for r in rows]
+        upd[i_est] = {**_xyz(result.track_x[rows, 0:3]), "text": est_txt,
+                      "marker": {"symbol": symbols}}
+        pts = scans.get(s, np.zeros((0, 3))) if s >= 0 else np.zeros((0, 3))
+        upd[i_pts] = _xyz(decimate_points(pts, max_scan_points))
+        cand, kept = (decision_candidates(result, g) if g >= 0
+                      else (np.zeros((0, 3)), np.zeros(0, bool)))
+        upd[i_kept] = _xyz(cand[kept])
+        upd[i_pruned] = _xyz(cand[~kept])
+        aim = result.dec_aiming[g] if g >= 0 else np.full(3, np.nan)
+        upd[i_aim] = _xyz(np.vstack([pos[k], aim])) if np.isfinite(aim).all() else _xyz(
+            np.zeros((0, 3)))
+        upd[i_cursor] = {"x": [t, t], "y": [y_lo, y_hi]}
+        status = _status_line(result, t, k, step, g, int(kept.size), int((~kept).sum()))
+        if s >= 0 and result.scan_lost[s]:
+            status += " · scan lost"
+        frames.append({"name": str(f), "data": [upd[i] for i in animated], "traces": animated,
+                       "layout": {"title": {"text": status}}})
+    # the figure starts at frame 0
+    for i, d in zip(animated, frames[0]["data"], strict=True):
+        data[i] = _merge(data[i], d)
+
+    lo, hi = _scene_box(result, shown, ticks)
+    span = np.maximum(hi - lo, 1e-6)
+    aspect = span / span.max()
+    scene = {
+        "domain": {"x": [0.0, 0.64], "y": [0.08, 1.0]},
+        "xaxis": {"title": {"text": "north x (m)"}, "range": [lo[0], hi[0]]},
+        # east drawn reversed (range high to low): (north, east, altitude) is a left-handed
+        # triad, and the reversal keeps the view of the world unmirrored
+        "yaxis": {"title": {"text": "east y (m)"}, "range": [hi[1], lo[1]]},
+        "zaxis": {"title": {"text": "altitude −z (m)"}, "range": [lo[2], hi[2]]},
+        "aspectmode": "manual",
+        "aspectratio": {"x": float(aspect[0]), "y": float(aspect[1]), "z": float(aspect[2])},
+        # seen from the south-east and above: north to the right, altitude up
+        "camera": {"eye": {"x": -0.4, "y": -1.25, "z": 0.5}, "up": {"x": 0, "y": 0, "z": 1}},
+        "uirevision": "replay",
+    }
+    step_args = {"mode": "immediate", "frame": {"duration": 0, "redraw": True},
+                 "transition": {"duration": 0}}
+    slider = {
+        "active": 0, "x": 0.02, "len": 0.96, "y": 0.0, "yanchor": "top", "pad": {"t": 10},
+        "currentvalue": {"prefix": "t = ", "suffix": " s", "font": {"size": 13, "color": "black"}},
+        # one step per frame: the tick labels would overlap, the separation plot has the axis
+        "font": {"color": "rgba(0,0,0,0)"}, "ticklen": 3, "minorticklen": 0,
+        "steps": [{"label": f"{t:.1f}", "method": "animate", "args": [[str(f)], step_args]}
+                  for f, t in enumerate(times.tolist())],
+    }
+    layout = {
+        "title": {"text": frames[0]["layout"]["title"]["text"], "x": 0.01, "font": {"size": 14}},
+        "scene": scene,
+        "xaxis": {"domain": [0.67, 1.0], "anchor": "y", "range": [0.0, t_end],
+                  "title": {"text": "time (s)"}},
+        "yaxis": {"domain": [0.5, 1.0], "anchor": "x", "range": [y_lo, y_hi],
+                  "title": {"text": "separation to surface (m)"}},
+        # two legends: the 3-D scene's traces, and the separation plot's
+        "legend": {"x": 0.67, "y": 0.40, "xanchor": "left", "yanchor": "top",
+                   "font": {"size": 10}, "tracegroupgap": 0, "title": {"text": "3-D view"}},
+        "legend2": {"x": 0.85, "y": 0.40, "xanchor": "left", "yanchor": "top",
+                    "font": {"size": 10}, "tracegroupgap": 0,
+                    "title": {"text": "separation plot"}},
+        "margin": {"l": 10, "r": 20, "t": 40, "b": 10},
+        "sliders": [slider],
+        "annotations": annotations,
+        "uirevision": "replay",
+        "hovermode": "closest",
+        "paper_bgcolor": "white",
+    }
+    n_scans = len(scans)
+    note = (
+        f"Frames every {_step_s(times):.2f} s of simulated time ({len(frames)} frames). "
+        f"LiDAR points regenerated noise-free from the logged positions (no range noise, "
+        f"dropout or clutter); {matching} of {n_scans} regenerated scans match the logged "
+        f"per-obstacle point counts; at most {max_scan_points} points per scan (every k-th ray). "
+        f"{len(shown)} of {len(result.radii)} obstacles drawn."
+        + ("" if result.dec_cand_offsets.size else " Candidates were not logged by this run.")
+    )
+    return {
+        "figure": {"data": data, "layout": layout, "frames": frames},
+        "names": tuple(names),
+        "animated": tuple(animated),
+        "frame_times": times,
+        "obstacles": tuple(int(j) for j in shown),
+        "scans_checked": n_scans,
+        "scans_matching": matching,
+        "title": title,
+        "note": note,
+    }
+
+
+def _step_s(times: np.ndarray) -> float:
+    return float(np.median(np.diff(times))) if times.size > 1 else 0.0
+
+
+def _vehicle_events(events: list[Event]) -> list[Event]:
+    return [e for e in events if e.key in VEHICLE_EVENTS and e.time_s is not None]
+
+
+def _merge(base: dict, upd: dict) -> dict:
+    out = dict(base)
+    for key, value in upd.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+# -------------------------------------------------------------------- page
+_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>__TITLE__</title>
+<script>
+(function () {
+  // Record what goes wrong, for people and for headless tests (see replay-status).
+  var status = {ready: false, errors: [], warnings: [], marks: {head: performance.now()}};
+  window.__replayStatus = status;
+  function show() {
+    var el = document.getElementById("replay-status");
+    if (el) { el.textContent = JSON.stringify(status); }
+  }
+  window.__replayShow = show;
+  window.addEventListener("error", function (e) {
+    status.errors.push(String(e.message) + " (" + e.filename + ":" + e.lineno + ")"); show();
+  });
+  window.addEventListener("unhandledrejection", function (e) {
+    status.errors.push("unhandled rejection: " + String(e.reason)); show();
+  });
+  var err = console.error, warn = console.warn;
+  console.error = function () {
+    status.errors.push(Array.prototype.join.call(arguments, " ")); show();
+    return err.apply(console, arguments);
+  };
+  console.warn = function () {
+    status.warnings.push(Array.prototype.join.call(arguments, " ")); show();
+    return warn.apply(console, arguments);
+  };
+})();
+</script>
+<style>
+  body { margin: 0; font-family: sans-serif; font-size: 13px; }
+  #bar { padding: 4px 8px; display: flex; gap: 6px; align-items: center; flex-wrap: wrap; }
+  #bar button { font-size: 13px; }
+  #bar details { color: #555; }
+  #replay { width: 100vw; height: calc(100vh - 36px); }
+</style>
+</head>
+<body>
+<div id="bar">
+  <button id="play-slow" title="half real time">&#9654; 0.5&times;</button>
+  <button id="play-1" title="real time">&#9654; 1&times;</button>
+  <button id="play-4" title="four times real time">&#9654; 4&times;</button>
+  <button id="pause">&#10074;&#10074; pause</button>
+  <details><summary>about this replay</summary><span id="note">__NOTE__</span></details>
+</div>
+<div id="replay"></div>
+<pre id="replay-status" hidden></pre>
+<script>__PLOTLYJS__</script>
+<script>
+(function () {
+  var status = window.__replayStatus, show = window.__replayShow;
+  function mark(name) { status.marks[name] = Math.round(performance.now()); }
+  mark("plotly_parsed");
+  var FIG = __FIGURE__;
+  mark("data_parsed");
+  var TIMES = __TIMES__;
+  var gd = document.getElementById("replay");
+  var n = FIG.frames.length, current = 0, playing = null;
+  var opts = {mode: "immediate", frame: {duration: 0, redraw: true}, transition: {duration: 0}};
+  function goTo(f) {
+    f = Math.max(0, Math.min(n - 1, f));
+    current = f; status.frame = f; show();
+    return Plotly.animate(gd, [String(f)], opts);
+  }
+  function pause() { playing = null; }
+  function play(speed) {
+    var f0 = current >= n - 1 ? 0 : current;
+    playing = {speed: speed, wall0: performance.now(), t0: TIMES[f0], f0: f0};
+    if (f0 !== current) { goTo(f0).then(tick); } else { tick(); }
+  }
+  function tick() {
+    if (!playing) { return; }
+    var target = playing.t0 + playing.speed * (performance.now() - playing.wall0) / 1000;
+    var f = playing.f0;
+    while (f + 1 < n && TIMES[f + 1] <= target) { f += 1; }
+    var done = f >= n - 1;
+    var next = f !== current ? goTo(f) : Promise.resolve();
+    var mine = playing;
+    next.then(function () {
+      if (playing !== mine) { return; }
+      if (done) { playing = null; } else { window.requestAnimationFrame(tick); }
+    });
+  }
+  document.getElementById("play-slow").onclick = function () { play(0.5); };
+  document.getElementById("play-1").onclick = function () { play(1.0); };
+  document.getElementById("play-4").onclick = function () { play(4.0); };
+  document.getElementById("pause").onclick = pause;
+  function hashFrame() {
+    var m = /frame=(\\d+)/.exec(window.location.hash);
+    return m ? parseInt(m[1], 10) : 0;
+  }
+  Plotly.newPlot(gd, FIG.data, FIG.layout, {responsive: true, displaylogo: false})
+    .then(function () { mark("new_plot"); return Plotly.addFrames(gd, FIG.frames); })
+    .then(function () {
+      mark("frames_added");
+      gd.on("plotly_sliderchange", function (e) {
+        if (e.interaction) { pause(); }
+        current = e.slider.active; status.frame = current; show();
+      });
+      return goTo(hashFrame());
+    })
+    .then(function () {
+      mark("first_frame");
+      status.n_frames = gd._transitionData._frames.length;
+      status.n_traces = gd.data.length;
+      status.trace_points = gd.data.map(function (d) { return d.x ? d.x.length : 0; });
+      status.slider_active = gd._fullLayout.sliders[0].active;
+      status.webgl = !!gd.querySelector("canvas");
+      status.load_ms = Math.round(performance.now());
+      status.ready = true; show();
+    })
+    .catch(function (e) { status.errors.push("init: " + String(e)); show(); });
+  window.replay = {goTo: goTo, play: play, pause: pause};
+})();
+</script>
+</body>
+</html>
+"""
+
+
+def _js(obj: Any) -> str:
+    """JSON for a <script> block: no NaN, and no "</" that could end the block."""
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+
+
+def replay_html(built: dict[str, Any]) -> str:
+    """The self-contained page of a :func:`build_replay` result (plotly.js inlined)."""
+    from html import escape
+
+    from plotly.offline import get_plotlyjs
+
+    page = _PAGE
+    for key, value in (
+        ("__TITLE__", escape(built["title"])),
+        ("__NOTE__", escape(built["note"])),
+        ("__FIGURE__", _js(built["figure"])),
+        ("__TIMES__", _js([round(float(t), 4) for t in built["frame_times"]])),
+    ):
+        page = page.replace(key, value)
+    # last, so that nothing in the bundle is taken for a placeholder
+    return page.replace("__PLOTLYJS__", get_plotlyjs())
+
+
+def write_replay(
+    result: RunResult,
+    path: str | Path,
+    *,
+    lidar: LidarParams | None = None,
+    frame_rate_hz: float = FRAME_RATE_HZ,
+    max_frames: int = MAX_FRAMES,
+    max_scan_points: int = MAX_SCAN_POINTS,
+    max_obstacles: int = MAX_OBSTACLES,
+    title: str | None = None,
+) -> ReplayInfo:
+    """Write the interactive replay of ``result`` as one self-contained HTML file.
+
+    Parameters are those of :func:`build_replay`; ``path`` is the ``.html``
+    file written (its folder must exist).
+
+    Returns
+    -------
+    ReplayInfo
+    """
+    built = build_replay(result, lidar=lidar, frame_rate_hz=frame_rate_hz,
+                         max_frames=max_frames, max_scan_points=max_scan_points,
+                         max_obstacles=max_obstacles, title=title)
+    path = Path(path)
+    path.write_text(replay_html(built), encoding="utf-8")
+    return ReplayInfo(
+        path=path,
+        size_bytes=path.stat().st_size,
+        n_frames=len(built["figure"]["frames"]),
+        n_traces=len(built["figure"]["data"]),
+        trace_names=built["names"],
+        animated=built["animated"],
+        frame_times=built["frame_times"],
+        obstacles=built["obstacles"],
+        scans_checked=built["scans_checked"],
+        scans_matching=built["scans_matching"],
+    )
