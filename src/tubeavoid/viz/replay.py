@@ -634,7 +634,9 @@ def build_replay(
         status = _status_line(result, t, k, step, g, int(kept.size), int((~kept).sum()))
         if s >= 0 and result.scan_lost[s]:
             status += " · scan lost"
-        frames.append({"name": str(f), "data": [upd[i] for i in animated], "traces": animated,
+        # each update names its trace type, so that it validates as that type (plotly.py)
+        frames.append({"name": str(f), "traces": animated,
+                       "data": [{"type": data[i]["type"], **upd[i]} for i in animated],
                        "layout": {"title": {"text": status}}})
     # the figure starts at frame 0
     for i, d in zip(animated, frames[0]["data"], strict=True):
