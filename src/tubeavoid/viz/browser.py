@@ -184,13 +184,20 @@ class Browser:
         return res["result"].get("value")
 
     def open(self, url: str, ready: str, timeout: float = 30.0) -> float:
-        """Navigate to ``url`` and wait until the expression ``ready`` is true.
+        """Load ``url`` afresh and wait until the expression ``ready`` is true.
 
         Returns
         -------
         float
             Wall time from the navigation command to ready, s.
         """
+        # through about:blank, so that a URL differing only in its #fragment loads anew
+        self.send("Page.navigate", {"url": "about:blank"})
+        blank_by = time.perf_counter() + timeout
+        while self.evaluate("location.href") != "about:blank":
+            if time.perf_counter() > blank_by:
+                raise BrowserError("about:blank did not load")
+            time.sleep(0.01)
         t0 = time.perf_counter()
         self.send("Page.navigate", {"url": url})
         deadline = t0 + timeout

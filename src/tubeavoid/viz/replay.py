@@ -831,6 +831,7 @@ _PAGE = """<!DOCTYPE html>
         if (e.interaction) { pause(); }
         current = e.slider.active; status.frame = current; show();
       });
+      window.addEventListener("hashchange", function () { pause(); goTo(hashFrame()); });
       return goTo(hashFrame());
     })
     .then(function () {
