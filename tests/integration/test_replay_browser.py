@@ -54,10 +54,11 @@ def opened(tmp_path_factory):
 
 def _camera_after_animation(browser: Browser) -> tuple[dict, dict]:
     eye = {"x": 1.7, "y": 0.4, "z": 0.9}
+    update = json.dumps({"scene.camera.eye": eye})
     browser.evaluate(
-        "Plotly.relayout(document.getElementById('replay'), {'scene.camera.eye': %s})"
+        f"Plotly.relayout(document.getElementById('replay'), {update})"
         ".then(function () { return window.replay.goTo(10); })"
-        ".then(function () { return window.replay.goTo(40); })" % json.dumps(eye)
+        ".then(function () { return window.replay.goTo(40); })"
     )
     got = browser.evaluate("JSON.stringify(document.getElementById('replay')"
                            "._fullLayout.scene.camera.eye)")
