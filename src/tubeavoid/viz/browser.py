@@ -210,6 +210,38 @@ class Browser:
             time.sleep(0.02)
         raise BrowserError(f"{url}: not ready within {timeout} s")
 
+    def cpu_seconds(self) -> float | None:
+        """CPU time (user + system) used so far by the browser's live processes, s.
+
+        Read from ``/proc`` (Linux; None elsewhere). Processes that already
+        exited are not counted.
+        """
+        clock = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        proc = Path("/proc")
+        if not proc.is_dir():
+            return None
+        parent: dict[int, int] = {}
+        ticks: dict[int, int] = {}
+        for d in proc.iterdir():
+            if not d.name.isdigit():
+                continue
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat[stat.rindex(")") + 2:].split()
+            parent[int(d.name)] = int(fields[1])
+            ticks[int(d.name)] = int(fields[11]) + int(fields[12])
+        root = self._proc.pid
+        total = 0
+        for pid, t in ticks.items():
+            p = pid
+            while p > 1 and p != root:
+                p = parent.get(p, 0)
+            if p == root:
+                total += t
+        return total / clock
+
     def screenshot(self) -> bytes:
         """PNG of the viewport."""
         data = self.send("Page.captureScreenshot", {"format": "png"})["data"]

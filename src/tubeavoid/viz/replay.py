@@ -368,10 +368,10 @@ def _rs_sphere(result: RunResult, j: int, k: int, step: int, rows: np.ndarray) -
             r = pick[np.argmin(result.track_id[pick])]
             rad = float(result.track_radius[r]) + margin
             state = "usable" if result.track_usable[r] else "not yet usable"
-            return (result.track_x[r, 0:3], rad, 0.2,
+            return (result.track_x[r, 0:3], rad, 0.13,
                     f"r_s = {rad:.2f} m from track {int(result.track_id[r])} ({state})")
     rad = float(result.radii[j]) + margin
-    return (result.obstacle_centers[k, j], rad, 0.07, f"r_s = {rad:.2f} m from truth (no track)")
+    return (result.obstacle_centers[k, j], rad, 0.05, f"r_s = {rad:.2f} m from truth (no track)")
 
 
 def _status_line(result: RunResult, t: float, k: int, step: int, g: int,
@@ -504,7 +504,7 @@ def build_replay(
                    "line": {"color": uav_color, "width": 5}, "hoverinfo": "skip",
                    "legendgroup": "uav", **_xyz(pos[:1])}, dynamic=True)
     i_uav = add({"type": "scatter3d", "name": "vehicle", "mode": "markers",
-                 "marker": {"size": 6, "color": uav_color, "line": {"color": "black", "width": 1}},
+                 "marker": {"size": 7, "color": uav_color, "line": {"color": "white", "width": 1}},
                  "hovertemplate": "vehicle %{text}<extra></extra>", "text": [""],
                  "legendgroup": "uav", **_xyz(pos[:1])}, dynamic=True)
     mesh = {"type": "mesh3d", "i": faces[:, 0].tolist(), "j": faces[:, 1].tolist(),
@@ -514,7 +514,7 @@ def build_replay(
     i_true, i_rs = [], []
     for j in shown:
         color = OBSTACLE_COLORS[int(j) % len(OBSTACLE_COLORS)]
-        i_true.append(add({**mesh, "name": f"obstacle {j + 1}", "color": color, "opacity": 0.6,
+        i_true.append(add({**mesh, "name": f"obstacle {j + 1}", "color": color, "opacity": 0.85,
                            "showlegend": True, "legendgroup": f"obs{j}",
                            "hovertext": f"obstacle {j + 1}: r = {result.radii[j]:.2f} m",
                            "x": [], "y": [], "z": []}, dynamic=True))
@@ -655,7 +655,8 @@ def build_replay(
         "aspectmode": "manual",
         "aspectratio": {"x": float(aspect[0]), "y": float(aspect[1]), "z": float(aspect[2])},
         # seen from the south-east and above: north to the right, altitude up
-        "camera": {"eye": {"x": -0.4, "y": -1.25, "z": 0.5}, "up": {"x": 0, "y": 0, "z": 1}},
+        "camera": {"eye": {"x": -0.35, "y": -1.05, "z": 0.3}, "up": {"x": 0, "y": 0, "z": 1},
+                   "center": {"x": 0, "y": 0, "z": -0.1}},
         "uirevision": "replay",
     }
     step_args = {"mode": "immediate", "frame": {"duration": 0, "redraw": True},
@@ -823,7 +824,11 @@ _PAGE = """<!DOCTYPE html>
     var m = /frame=(\\d+)/.exec(window.location.hash);
     return m ? parseInt(m[1], 10) : 0;
   }
-  Plotly.newPlot(gd, FIG.data, FIG.layout, {responsive: true, displaylogo: false})
+  // WebGL at the screen's pixel ratio (plotly's default, 2, draws 4x the pixels of a
+  // common screen: slow with software rendering)
+  var ratio = Math.max(1, Math.min(2, window.devicePixelRatio || 1));
+  Plotly.newPlot(gd, FIG.data, FIG.layout,
+                 {responsive: true, displaylogo: false, plotGlPixelRatio: ratio})
     .then(function () { mark("new_plot"); return Plotly.addFrames(gd, FIG.frames); })
     .then(function () {
       mark("frames_added");
@@ -832,7 +837,9 @@ _PAGE = """<!DOCTYPE html>
         current = e.slider.active; status.frame = current; show();
       });
       window.addEventListener("hashchange", function () { pause(); goTo(hashFrame()); });
-      return goTo(hashFrame());
+      var f = hashFrame();  // the figure is drawn at frame 0
+      if (f === 0) { status.frame = 0; show(); return null; }
+      return goTo(f);
     })
     .then(function () {
       mark("first_frame");
