@@ -307,3 +307,16 @@ def test_view_command_writes_the_page(sim2, tmp_path):
     assert "15 frames" in res.output and "regenerated scans match" in res.output
     missing = CliRunner().invoke(view, [str(tmp_path / "nope.npz")])
     assert missing.exit_code == 2 and "no run file" in missing.output
+
+
+def test_index_page_links_in_order(tmp_path):
+    page = rp.write_index_html(tmp_path / "index.html", "Reproduction <1>", [
+        ("Replays", "sim2 / tube", "replays/sim2-tube.html"),
+        ("Figures", "separation", "figures/sim2 separation.png"),
+        ("Replays", "sim1 & tube", "replays/sim1-tube.html#frame=3"),
+    ]).read_text()
+    hrefs = re.findall(r'href="([^"]+)"', page)
+    assert hrefs == ["replays/sim2-tube.html", "replays/sim1-tube.html#frame=3",
+                     "figures/sim2%20separation.png"]
+    assert page.index("<h2>Replays</h2>") < page.index("<h2>Figures</h2>")
+    assert "Reproduction &lt;1&gt;" in page and "sim1 &amp; tube" in page

@@ -83,6 +83,7 @@ __all__ = [
     "build_replay",
     "replay_html",
     "write_replay",
+    "write_index_html",
 ]
 
 FRAME_RATE_HZ = 10.0
@@ -920,3 +921,42 @@ def write_replay(
         scans_checked=built["scans_checked"],
         scans_matching=built["scans_matching"],
     )
+
+
+def write_index_html(path: str | Path, title: str, entries: list[tuple[str, str, str]]) -> Path:
+    """Write a plain HTML page of links (e.g. a reproduction's replays, figures, report).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``index.html`` written.
+    title : str
+        Page heading.
+    entries : list of (section, label, href)
+        Links grouped under their section, sections and links in the order
+        given; ``href`` relative to the page's folder (e.g.
+        ``"replays/sim2-tube.html"``).
+
+    Returns
+    -------
+    Path
+    """
+    from html import escape
+    from urllib.parse import quote
+
+    sections: dict[str, list[tuple[str, str]]] = {}
+    for section, label, href in entries:
+        sections.setdefault(section, []).append((label, href))
+    body = [f"<h1>{escape(title)}</h1>"]
+    for section, links in sections.items():
+        body.append(f"<h2>{escape(section)}</h2>\n<ul>")
+        body += [f'<li><a href="{escape(quote(href, safe="/#=?&"))}">{escape(label)}</a></li>'
+                 for label, href in links]
+        body.append("</ul>")
+    page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            f"<title>{escape(title)}</title>\n<style>body {{ font-family: sans-serif; "
+            "margin: 2em; }}</style>\n</head>\n<body>\n" + "\n".join(body)
+            + "\n</body>\n</html>\n")
+    path = Path(path)
+    path.write_text(page, encoding="utf-8")
+    return path
