@@ -90,6 +90,10 @@ def view(run_npz: str, out: str | None, frame_rate: float, max_points: int) -> N
     src = Path(run_npz)
     if not src.is_file():
         raise _user_error(f"no run file {run_npz!r}")
+    import zipfile
+
+    if not zipfile.is_zipfile(src):
+        raise _user_error(f"{run_npz!r} is not a run saved by tubeavoid (not an .npz archive)")
     try:
         result = RunResult.load(src)
     except (OSError, ValueError, KeyError, TypeError) as exc:
