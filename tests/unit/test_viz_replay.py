@@ -256,6 +256,31 @@ def test_candidates_drawn_kept_and_pruned(sim2, tmp_path):
     assert n_avoid > 5 and "not logged" not in b["note"]
 
 
+def test_thousands_of_candidates_are_thinned(sim2, tmp_path):
+    scen, result = sim2
+    rng = np.random.default_rng(0)
+    offsets, n = [0], 0
+    for g in range(result.dec_t.size):
+        n += 5000 if result.dec_avoid[g] else 0
+        offsets.append(n)
+    heavy = dataclasses.replace(
+        result, dec_cand_offsets=np.array(offsets), dec_cand_points=rng.normal(size=(n, 3)),
+        dec_cand_kept=rng.random(n) > 0.1)  # 10 % pruned
+    info = rp.write_replay(heavy, tmp_path / "heavy.html", lidar=scen.params.sensor)
+    assert info.size_bytes < 15e6
+    b = rp.build_replay(heavy, lidar=scen.params.sensor)
+    for f in range(info.n_frames):
+        kept = _frame_trace(b, f, "candidates kept")["x"]
+        pruned = _frame_trace(b, f, "candidates pruned")["x"]
+        assert len(kept) + len(pruned) <= rp.MAX_CANDIDATES and len(pruned) <= 200
+    kept, pruned = rp.decimate_candidates(heavy.dec_cand_points[:5000],
+                                          heavy.dec_cand_kept[:5000])
+    n_pruned = int((~heavy.dec_cand_kept[:5000]).sum())
+    assert len(pruned) == len(heavy.dec_cand_points[:5000][~heavy.dec_cand_kept[:5000]][
+        :: int(np.ceil(n_pruned / 200))])
+    assert len(kept) + len(pruned) <= 400 and len(kept) >= 200
+
+
 def test_runs_without_candidates_and_rejects_bad_offsets(sim2, tmp_path, built):
     _, result = sim2
     assert result.dec_cand_offsets.size == 0

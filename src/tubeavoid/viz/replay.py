@@ -37,6 +37,9 @@ Decimation (what a frame holds):
   which keeps the angular coverage;
 - spheres: a latitude/longitude mesh of ``SPHERE_LON x SPHERE_LAT`` cells;
   coordinates are rounded to 1 cm;
+- candidates (when the run logged them): at most ``max_candidates`` per
+  decision, the pruned ones up to half of that and the kept ones filling the
+  rest, each group thinned to every k-th in logged order;
 - obstacles: all of them up to ``max_obstacles``, else the ``max_obstacles``
   with the smallest minimum separation (scenario order kept);
 - the separation curves: at most about 2000 samples per obstacle, the tick of
@@ -69,6 +72,7 @@ __all__ = [
     "MAX_FRAMES",
     "MAX_SCAN_POINTS",
     "MAX_OBSTACLES",
+    "MAX_CANDIDATES",
     "SPHERE_LON",
     "SPHERE_LAT",
     "EVENT_MARKERS",
@@ -79,6 +83,7 @@ __all__ = [
     "scenario_lidar",
     "regenerate_scans",
     "decimate_points",
+    "decimate_candidates",
     "decision_candidates",
     "build_replay",
     "replay_html",
@@ -97,6 +102,9 @@ MAX_SCAN_POINTS = 300
 
 MAX_OBSTACLES = 12
 """Upper bound on the obstacles drawn (the closest approaches are kept)."""
+
+MAX_CANDIDATES = 400
+"""Upper bound on the candidates drawn per decision (the tube samples thousands)."""
 
 SPHERE_LON, SPHERE_LAT = 16, 9
 """Longitude and latitude cells of the sphere meshes (128 + 2 vertices)."""
@@ -271,6 +279,23 @@ def decimate_points(points: np.ndarray, max_points: int = MAX_SCAN_POINTS) -> np
     return points[:: math.ceil(n / max_points)]
 
 
+def decimate_candidates(
+    points: np.ndarray, kept: np.ndarray, max_candidates: int = MAX_CANDIDATES
+) -> tuple[np.ndarray, np.ndarray]:
+    """Kept and pruned candidates to draw: at most ``max_candidates`` in all.
+
+    The pruned ones get up to half of the budget, the kept ones the rest; each
+    group is thinned with :func:`decimate_points` (every k-th, logged order).
+
+    Returns
+    -------
+    kept_points, pruned_points : ndarray, shape (n, 3)
+    """
+    kept = np.asarray(kept, dtype=bool)
+    pruned = decimate_points(points[~kept], max_candidates // 2)
+    return decimate_points(points[kept], max_candidates - len(pruned)), pruned
+
+
 def regenerate_scans(
     result: RunResult, scan_indices: np.ndarray, lidar: LidarParams
 ) -> tuple[dict[int, np.ndarray], int]:
@@ -429,6 +454,7 @@ def build_replay(
     max_frames: int = MAX_FRAMES,
     max_scan_points: int = MAX_SCAN_POINTS,
     max_obstacles: int = MAX_OBSTACLES,
+    max_candidates: int = MAX_CANDIDATES,
     title: str | None = None,
 ) -> dict[str, Any]:
     """The replay's plotly figure as a JSON-ready dict, and what it holds.
@@ -440,7 +466,7 @@ def build_replay(
     lidar : LidarParams, optional
         Sensor parameters to regenerate the scans with (noise and dropout are
         ignored); default :func:`scenario_lidar`.
-    frame_rate_hz, max_frames, max_scan_points, max_obstacles
+    frame_rate_hz, max_frames, max_scan_points, max_obstacles, max_candidates
         Decimation (module docstring).
     title : str, optional
         Page title; default ``"<scenario> / <algorithm>"``.
@@ -626,13 +652,15 @@ def build_replay(
         upd[i_pts] = _xyz(decimate_points(pts, max_scan_points))
         cand, kept = (decision_candidates(result, g) if g >= 0
                       else (np.zeros((0, 3)), np.zeros(0, bool)))
-        upd[i_kept] = _xyz(cand[kept])
-        upd[i_pruned] = _xyz(cand[~kept])
+        drawn_kept, drawn_pruned = decimate_candidates(cand, kept, max_candidates)
+        upd[i_kept] = _xyz(drawn_kept)
+        upd[i_pruned] = _xyz(drawn_pruned)
         aim = result.dec_aiming[g] if g >= 0 else np.full(3, np.nan)
         upd[i_aim] = _xyz(np.vstack([pos[k], aim])) if np.isfinite(aim).all() else _xyz(
             np.zeros((0, 3)))
         upd[i_cursor] = {"x": [t, t], "y": [y_lo, y_hi]}
-        status = _status_line(result, t, k, step, g, int(kept.size), int((~kept).sum()))
+        status = _status_line(result, t, k, step, g, len(drawn_kept) + len(drawn_pruned),
+                              len(drawn_pruned))
         if s >= 0 and result.scan_lost[s]:
             status += " · scan lost"
         # each update names its trace type, so that it validates as that type (plotly.py)
@@ -697,7 +725,8 @@ def build_replay(
         f"dropout or clutter); {matching} of {n_scans} regenerated scans match the logged "
         f"per-obstacle point counts; at most {max_scan_points} points per scan (every k-th ray). "
         f"{len(shown)} of {len(result.radii)} obstacles drawn."
-        + ("" if result.dec_cand_offsets.size else " Candidates were not logged by this run.")
+        + (f" At most {max_candidates} candidates drawn per decision."
+           if result.dec_cand_offsets.size else " Candidates were not logged by this run.")
     )
     return {
         "figure": {"data": data, "layout": layout, "frames": frames},
@@ -893,6 +922,7 @@ def write_replay(
     max_frames: int = MAX_FRAMES,
     max_scan_points: int = MAX_SCAN_POINTS,
     max_obstacles: int = MAX_OBSTACLES,
+    max_candidates: int = MAX_CANDIDATES,
     title: str | None = None,
 ) -> ReplayInfo:
     """Write the interactive replay of ``result`` as one self-contained HTML file.
@@ -906,7 +936,8 @@ def write_replay(
     """
     built = build_replay(result, lidar=lidar, frame_rate_hz=frame_rate_hz,
                          max_frames=max_frames, max_scan_points=max_scan_points,
-                         max_obstacles=max_obstacles, title=title)
+                         max_obstacles=max_obstacles, max_candidates=max_candidates,
+                         title=title)
     path = Path(path)
     path.write_text(replay_html(built), encoding="utf-8")
     return ReplayInfo(
