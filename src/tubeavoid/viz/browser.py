@@ -11,7 +11,6 @@ from __future__ import annotations
 import base64
 import json
 import os
-import queue
 import shutil
 import subprocess
 import tempfile
@@ -95,13 +94,17 @@ class Browser:
         self._in = os.fdopen(from_child_r, "rb", buffering=0)
         self._next_id = 0
         self._replies: dict[int, dict] = {}
-        self._events: queue.Queue[dict] = queue.Queue()
         self._lock = threading.Condition()
         self.console: list[tuple[str, str]] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         self._size = (width, height)
-        self._session = self._attach()
+        self._session = ""
+        try:
+            self._session = self._attach()
+        except BaseException:
+            self.close()
+            raise
 
     # ------------------------------------------------------------ protocol
     def _read(self) -> None:
@@ -133,7 +136,6 @@ class Browser:
         elif method == "Log.entryAdded":
             e = params["entry"]
             self.console.append((e["level"], f"{e.get('source', '')}: {e.get('text', '')}"))
-        self._events.put(msg)
 
     def send(self, method: str, params: dict | None = None, timeout: float = 30.0,
              session: bool = True) -> dict:
@@ -142,7 +144,7 @@ class Browser:
             self._next_id += 1
             mid = self._next_id
         msg: dict[str, Any] = {"id": mid, "method": method, "params": params or {}}
-        if session and getattr(self, "_session", None):
+        if session and self._session:
             msg["sessionId"] = self._session
         self._out.write(json.dumps(msg).encode() + b"\0")
         deadline = time.monotonic() + timeout
