@@ -6,11 +6,13 @@ guidance design values of its eq. (16); the vehicle, controller and filter
 values are "identical to those used in [24]", which is not available, so the
 defaults below are chosen for a hexacopter of about 2 kg and documented one by
 one. Scenario files override any field by name (``[vehicle]``, ``[control]``,
-``[sensor]``, ``[tracking]``, ``[guidance]``, ``[cone]``, ``[sim]`` tables).
+``[sensor]``, ``[tracking]``, ``[guidance]``, ``[cone]``, ``[vo]``, ``[orca]``,
+``[sim]``, ``[faults]`` tables).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -118,35 +120,64 @@ class ControllerParams:
     """Cascaded position and attitude controller (paper Sec. II-B).
 
     Position loop: PD on the position error gives a desired acceleration; the
-    proportional branch is a velocity command saturated at ``cruise_speed_mps``
-    so that a far goal is approached at cruise speed rather than with the
-    unbounded speed of a pure PD law. Thrust and roll/pitch commands follow
-    from the desired acceleration; roll and pitch are limited to
-    ``max_tilt_deg``. The attitude loop is PD on the attitude error.
+    proportional branch is a velocity command, shaped as a square root beyond
+    a linear zone (the speed that can still brake at ``braking_accel_mps2``)
+    and saturated at ``cruise_speed_mps``, so that a far goal is approached at
+    cruise speed rather than with the unbounded speed of a pure PD law.
+
+    Calibration (issue 12): the paper detects the Sim I obstacle at 3.35 s,
+    which needs the vehicle 9.49-10.36 m along then, i.e. cruise reached at
+    about the tilt-limited acceleration. The first build (cruise 3.4 m/s,
+    kv 2.5 1/s, attitude 10 rad/s, linear position loop) was 9.04 m along
+    and detected at 3.40 s (Sim II 0.15 s late). Each lag was cut where it
+    arises: attitude natural frequency 10 -> 20 rad/s (0.2 -> 0.1 s of tilt
+    build-up), velocity gain 2.5 -> 5 1/s (cruise approached 0.6 instead of
+    1.3 m/s below it), and the cruise speed chosen in the paper's range of
+    3.35-3.65 m/s (NOTES.md) to match the detection times: 3.6 m/s gives
+    Sim I 3.35 s and Sim II 2.60 / 3.20 / 4.00 s (paper 2.60 / 3.15 / 3.95);
+    3.5 m/s gave 3.35 s and 2.65 / 3.25 / 4.00 s. Free 30 m flight: 8.93 s.
+    Only detection times and the free flight were used, never avoidance results.
+
+    Thrust and roll/pitch commands follow from the desired acceleration; roll
+    and pitch are limited to ``max_tilt_deg``. The attitude loop is PD on the attitude error.
     """
 
-    cruise_speed_mps: float = 3.4
-    """Speed limit of the position loop, m/s. The paper's vehicle flies 30 m
-    in about 10.3 s with a detour (NOTES.md: 3 to 3.5 m/s)."""
-    position_gain_per_s: float = 1.2
-    """Position error to velocity command, 1/s: the velocity command falls
-    below cruise speed 2.8 m from the setpoint, the start of the braking."""
-    velocity_gain_per_s: float = 2.5
+    cruise_speed_mps: float = 3.6
+    """Speed limit of the position loop, m/s: calibrated on the paper's
+    detection times (class docstring); the paper's vehicle flies 30 m in about
+    10.3 s with a detour (NOTES.md: 3.35 to 3.65 m/s)."""
+    position_gain_per_s: float = 2.0
+    """Position error to velocity command in the linear zone, 1/s: linear up
+    to a_b / kp^2 = 0.75 m from the setpoint; with the square-root shaping the
+    command falls below the 3.6 m/s cruise 2.54 m from it."""
+    velocity_gain_per_s: float = 5.0
     """Velocity error to acceleration command, 1/s. Unsaturated, the loop is
-    the PD law a = kv kp e - kv v: natural frequency 1.73 rad/s, damping 0.72.
-    With the vehicle's drag and the controller's drag feed-forward the
-    effective kv is kv + c_d/m = 2.625 1/s: 1.77 rad/s, damping 0.74."""
+    the PD law a = kv kp e - kv v; with the vehicle's drag and the
+    controller's drag feed-forward the effective kv is kv + c_d/m = 5.125 1/s:
+    natural frequency 3.2 rad/s, damping 0.80, a sixth of the attitude loop's
+    20 rad/s. The tilt limit holds the acceleration until 0.6 m/s below the
+    commanded speed (the first build's 2.5 1/s: 1.3 m/s)."""
     max_tilt_deg: float = 20.0
     """Roll and pitch command limit, degrees (paper Sec. V)."""
+    braking_accel_mps2: float = 3.0
+    """Deceleration a_b of the square-root position loop, m/s^2 (ArduPilot's
+    ``sqrt_controller``): beyond ``a_b / position_gain_per_s`` of speed the
+    velocity command is ``sqrt(2 a_b (d - a_b / (2 kp^2)))`` toward a
+    setpoint d metres away, the speed from which braking at a_b still stops
+    there, instead of the linear ``kp d``. 3.0 m/s^2 is 84 % of the
+    tilt-limited g tan(20 deg) = 3.57 m/s^2, leaving the velocity loop room to
+    correct. 0: linear position loop (the first build)."""
     max_vertical_accel_mps2: float = 4.0
     """Vertical acceleration command limit, m/s^2: at +-4 m/s^2 the collective
     needs 24 to 57 % of the maximum thrust of 48.6 N, leaving rotor range for
     the attitude moments; it also bounds the tilt cone, (g - a_z) tan(tilt)."""
-    attitude_gain_per_s2: tuple[float, float, float] = (100.0, 100.0, 16.0)
+    attitude_gain_per_s2: tuple[float, float, float] = (400.0, 400.0, 64.0)
     """Attitude error to angular acceleration, 1/s^2 (roll, pitch, yaw): roll
-    and pitch natural frequency 10 rad/s, about six times the position loop
-    and a fifth of the 50 rad/s motor bandwidth; yaw 4 rad/s (only held)."""
-    rate_gain_per_s: tuple[float, float, float] = (20.0, 20.0, 6.0)
+    and pitch natural frequency 20 rad/s, six times the velocity loop and
+    below half the 50 rad/s motor bandwidth (attitude loops of small
+    multirotors run at 15-30 rad/s); yaw 8 rad/s (only held; at 4 rad/s the
+    stiffer roll and pitch transients coupled 1.2 degrees into yaw)."""
+    rate_gain_per_s: tuple[float, float, float] = (40.0, 40.0, 12.0)
     """Body-rate error to angular acceleration, 1/s (roll, pitch, yaw): roll and
     pitch critically damped, so that a saturated 20-degree tilt command is met
     without overshoot (at damping 0.75 the actual tilt overshoots it by about
@@ -158,6 +189,7 @@ class ControllerParams:
         _check_ranges(self, {
             "cruise_speed_mps": _POS, "position_gain_per_s": _POS, "velocity_gain_per_s": _POS,
             "max_tilt_deg": (0.0, 60.0, False), "max_vertical_accel_mps2": _POS,
+            "braking_accel_mps2": (0.0, 20.0, True),
             "attitude_gain_per_s2": _POS, "rate_gain_per_s": _POS,
             "yaw_deg": (-360.0, 360.0, True),
         })
@@ -280,6 +312,11 @@ class TrackingParams:
     regard (occlusion by another obstacle; needs the sensor position and
     range, see TrackManager), or while its cluster is too small for a sphere
     fit. 0 restores the paper's immediate removal."""
+    stale_scan_hold_s: float = 0.0
+    """With no scan delivered for this long, the Avoider holds position (its
+    setpoint is the vehicle's position: the position loop brakes) instead of
+    flying on old tracks, s; 0: never (the paper's pipeline). ``tube-safe``
+    sets it from ``TubeSafeParams.stale_scan_hold_s``."""
     fragment_surface_tol_m: float = 0.03
     """Clusters whose points all lie within this distance (or 4 fit RMS) of
     another cluster's fitted sphere surface are merged into it: rim returns
@@ -295,7 +332,7 @@ class TrackingParams:
             "sphere_fit_max_radius_m": _POS, "initial_velocity_std_mps": _POS,
             "initial_accel_std_mps2": _POS, "association_gate_m": _POS,
             "trajectory_samples": (2, math.inf, True), "max_coast_s": _NONNEG,
-            "fragment_surface_tol_m": _NONNEG,
+            "fragment_surface_tol_m": _NONNEG, "stale_scan_hold_s": (0.0, 10.0, True),
         })
         if self.center_estimator not in ("fit", "centroid"):
             raise ValueError(
@@ -328,7 +365,7 @@ class TubeParams:
     call by about a quarter."""
     v_avg: float | None = None
     """Average speed of eq. (13), m/s. None (the default): the vehicle's cruise
-    speed ``ControllerParams.cruise_speed_mps`` (3.4 m/s by default), the speed
+    speed ``ControllerParams.cruise_speed_mps``, the speed
     the saturated position loop flies toward a distant aiming point; the
     guidance registry binds it from the run's own ``AllParams`` (see
     :attr:`AllParams.guidance_speed_mps`), so a Python-built and a TOML-built
@@ -435,6 +472,212 @@ class FaultParams:
 
 
 @dataclass(frozen=True)
+class VOParams:
+    """3-D velocity-obstacle sampler, a reactive peer of the tube
+    (:mod:`tubeavoid.guidance.vo`).
+
+    Values are fixed from the velocity-obstacle literature and from this
+    vehicle's own parameters, before any evaluation (none is tuned on a
+    campaign): the time horizon and the sampling follow issue 13's setup, the
+    reachable set is Fiorini and Shiller's (1998) ``v_now + Dt A`` with the
+    tilt-limited acceleration of :class:`ControllerParams`.
+    """
+
+    v_pref_mps: float | None = None
+    """Preferred (and largest sampled) speed, m/s. None (the default): the
+    vehicle's cruise speed ``ControllerParams.cruise_speed_mps``, at which the
+    saturated position loop flies (a faster candidate could not be flown); the
+    registry binds it from the run's ``AllParams``."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s: ``min(v_pref, k |goal - p|)``, a
+    linear slow-down over the last v_pref / k = 3 m (the first build's linear
+    position-loop gain, fixed before any evaluation of the peers)."""
+    lead_time_s: float = 1.0
+    """L, s: a chosen velocity v becomes the aiming point p + v L. Issue 13's
+    study used 1 s; with 2 s its ORCA run lost the slow-down solutions (a short
+    aiming vector is what makes the position loop brake) and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """Horizon over which each candidate flies straight, s (issue 13's setup;
+    ORCA's time horizon below is the same): 17 m at cruise speed, inside the
+    20 m LiDAR range, so the check never relies on obstacles not yet seen."""
+    time_step_s: float = 0.05
+    """Time step of the sampled flights, s: t_d of eq. (4), the step of the
+    threat screen; a 8 m/s closing speed moves 0.4 m per step, which misses
+    the closest approach to a 2.5 m sphere by at most 0.4^2 / (8 x 2.5) = 8 mm."""
+    n_directions: int = 1202
+    """Directions sampled on a Fibonacci sphere (issue 13's 1,202): mean
+    spacing sqrt(4 pi / 1202) = 5.9 degrees, 0.35 m at 3.4 m/s over 1 s."""
+    speed_fractions: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    """Sampled speeds as fractions of ``v_pref_mps`` (0.85 m/s apart), in every
+    direction; the preferred velocity itself and hover (zero) are added."""
+    max_tilt_deg: float | None = None
+    """Tilt limit, degrees. None (the default): ``ControllerParams.max_tilt_deg``
+    (paper Sec. V), bound by the registry from the run's ``AllParams``: the
+    reachable acceleration is a_max = g tan(tilt) = 3.57 m/s^2 in every
+    direction (below the 4 m/s^2 vertical limit, so the ball is conservative
+    vertically)."""
+    reaction_time_s: float = 1.0
+    """Dt of the reachable set ``|v - v_now| <= a_max Dt``, s: the lead time L,
+    over which the aiming point asks the vehicle to take up v (3.57 m/s of
+    velocity change: a 63-degree turn at cruise, or a stop)."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS,
+            "speed_fractions": (0.0, 1.0, False),
+            "reaction_time_s": _POS, "detect_step": _POS, "detect_horizon": _POS,
+        })
+        if self.v_pref_mps is not None:
+            _check_ranges(self, {"v_pref_mps": _POS})
+        if self.max_tilt_deg is not None:
+            _check_ranges(self, {"max_tilt_deg": (0.0, 60.0, False)})
+        if (isinstance(self.n_directions, bool) or not isinstance(self.n_directions, int)
+                or self.n_directions < 12):
+            raise ValueError(
+                f"VOParams.n_directions must be an integer >= 12, got {self.n_directions!r}"
+            )
+        if not isinstance(self.speed_fractions, tuple) or not self.speed_fractions:
+            raise ValueError(
+                f"VOParams.speed_fractions must be a non-empty tuple, got {self.speed_fractions!r}"
+            )
+
+    def resolved(self, control: ControllerParams | None = None) -> VOParams:
+        """A copy with the values that follow the vehicle filled in from
+        ``control`` (default: the default controller)."""
+        c = ControllerParams() if control is None else control
+        return dataclasses.replace(
+            self,
+            v_pref_mps=c.cruise_speed_mps if self.v_pref_mps is None else self.v_pref_mps,
+            max_tilt_deg=c.max_tilt_deg if self.max_tilt_deg is None else self.max_tilt_deg,
+        )
+
+
+@dataclass(frozen=True)
+class ORCAParams:
+    """ORCA-3D, a reactive peer of the tube (:mod:`tubeavoid.guidance.orca`).
+
+    Values follow RVO2-3D (van den Berg et al.; the library's agent model and
+    linear programs) with issue 13's setup, fixed before any evaluation.
+    """
+
+    v_pref_mps: float | None = None
+    """Preferred speed and ORCA's maximum speed (the LP's speed sphere), m/s.
+    None (the default): the cruise speed ``ControllerParams.cruise_speed_mps``,
+    bound by the registry from the run's ``AllParams``."""
+    goal_gain_per_s: float = 1.2
+    """Preferred speed near the goal, 1/s, as ``VOParams.goal_gain_per_s``."""
+    lead_time_s: float = 1.0
+    """L, s: the ORCA velocity v becomes the aiming point p + v L; issue 13:
+    with 2 s ORCA lost its slow-down solutions and collided in Sim I."""
+    time_horizon_s: float = 5.0
+    """tau, s: ORCA's time horizon (issue 13's setup; RVO2-3D's example uses
+    10 s for slow crowds): velocities that collide within tau are excluded."""
+    time_step_s: float = 0.05
+    """Time step of RVO2's collision branch (vehicle already inside an r_s:
+    leave within one step), s: the decision period, 20 Hz scans, the role of
+    RVO2's simulation step."""
+    responsibility: float = 1.0
+    """Share of the avoidance the vehicle takes, in (0, 1]: 1 for non-cooperative
+    obstacles (they take none); 0.5 reproduces RVO2's reciprocal default."""
+    detect_step: float = 0.05
+    """t_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+    detect_horizon: float = 20.0
+    """T_d of the shared eq. (4) threat screen, s (as ``TubeParams``)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "goal_gain_per_s": _POS, "lead_time_s": _POS,
+            "time_horizon_s": _POS, "time_step_s": _POS, "responsibility": (0.0, 1.0, False),
+            "detect_step": _POS, "detect_horizon": _POS,
+        })
+        if self.v_pref_mps is not None:
+            _check_ranges(self, {"v_pref_mps": _POS})
+
+    def resolved(self, control: ControllerParams | None = None) -> ORCAParams:
+        """A copy with ``v_pref_mps`` filled in from ``control`` (default: the
+        default controller) when it follows the vehicle."""
+        c = ControllerParams() if control is None else control
+        v = c.cruise_speed_mps if self.v_pref_mps is None else self.v_pref_mps
+        return dataclasses.replace(self, v_pref_mps=v)
+
+
+@dataclass(frozen=True)
+class TubeSafeParams:
+    """``tube-safe``: the bounding tube with its measured weaknesses fixed
+    (:mod:`tubeavoid.guidance.tube_safe`). Every change has a switch (0 or
+    False turns it off) for the ablation; with all off the law is the paper's
+    tube plus the pipeline defaults."""
+
+    clearance_slack_m: float = 0.4
+    """Largest slack added to every r_s for building the tube and checking the
+    flights, m (0: off). Issue 14 measured a guidance-only 0.3 m slack cutting
+    margin violations from 35/40 to 6/40 encounters, and 0.5 m forcing escapes
+    where enlarged spheres overlapped; here the slack is also capped by the
+    current clearance (``slack_fraction``), which removes that failure."""
+    slack_fraction: float = 1.0
+    """The slack of obstacle j is at most this fraction of the vehicle's
+    clearance c_j from its r_s now, less 1 cm, so the vehicle is never inside
+    an inflated sphere; at 1, a vehicle already within the slack may only fly
+    paths that come no closer than it is."""
+    goal_path_threats: bool = True
+    """An obstacle is a threat also while the straight cruise flight to the goal
+    would enter its r_s (eq. 4 along that flight), not only along the current
+    velocity: avoidance is not released into a turn that cuts into r_s."""
+    lead_time_s: float = 0.3
+    """tau, s (0: off): the flight check starts where the vehicle will be after
+    carrying on at its current velocity for tau (velocity-loop time constant
+    1/5.125 s plus the 0.1 s tilt build-up of ``ControllerParams``)."""
+    min_lookahead_s: float = 1.5
+    """Least distance of a checked flight and of the aiming point, in seconds of
+    cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
+    square-root position loop brakes, so the vehicle keeps cruise speed."""
+    full_speed_escape: bool = True
+    """Inside an r_s, leave along the sampled direction that keeps the most
+    clearance at cruise speed, aiming ``escape_lead_s`` of cruise ahead, instead
+    of the tube's point 1 m beyond the surface (a crawl, issue 14)."""
+    escape_lead_s: float = 1.5
+    """Distance of the escape aiming point in seconds of cruise, s: beyond the
+    2.5 m from which the square-root position loop starts braking."""
+    escape_directions: int = 256
+    """Exit directions sampled on a Fibonacci sphere (about 13 degrees apart)."""
+    escape_horizon_s: float = 2.0
+    """Horizon of each sampled exit flight, s: 7 m at cruise, out of any r_s."""
+    escape_settle_s: float = 0.5
+    """Exit flights are scored from this time on, s: before it the vehicle is
+    still turning and no direction can do better."""
+    occlusion_coast_s: float = 2.0
+    """How long a converged, occluded track is flown on its prediction, s (the
+    tracker's ``max_coast_s`` for this law; 0: the pipeline's 1 s). Issue 14: a
+    near obstacle hid another for 1.4 s and its track was dropped."""
+    stale_scan_hold_s: float = 0.3
+    """With no scan for this long, hold position (brake) instead of flying on
+    old tracks, s (0: off; after PX4's collision prevention, which brakes on
+    stale range data): six lost scans at 20 Hz."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, {
+            "clearance_slack_m": (0.0, 5.0, True), "slack_fraction": (0.0, 1.0, False),
+            "lead_time_s": (0.0, 2.0, True), "escape_lead_s": _POS,
+            "min_lookahead_s": (0.0, 10.0, True),
+            "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
+            "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
+        })
+        _check_int(self, "escape_directions")
+        if self.escape_directions < 6:
+            raise ValueError("TubeSafeParams.escape_directions must be >= 6")
+        if self.escape_settle_s >= self.escape_horizon_s:
+            raise ValueError("TubeSafeParams.escape_settle_s must be below escape_horizon_s")
+        for name in ("full_speed_escape", "goal_path_threats"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"TubeSafeParams.{name} must be true or false")
+
+
+@dataclass(frozen=True)
 class AllParams:
     """All parameter groups of one run."""
 
@@ -446,6 +689,9 @@ class AllParams:
     cone: ConeParams = field(default_factory=ConeParams)
     sim: SimParams = field(default_factory=SimParams)
     faults: FaultParams = field(default_factory=FaultParams)
+    vo: VOParams = field(default_factory=VOParams)
+    orca: ORCAParams = field(default_factory=ORCAParams)
+    tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
 
     def __post_init__(self) -> None:
         # The loop owns the rates: the scan period is sensor_every_ticks control
@@ -464,3 +710,88 @@ class AllParams:
         ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
         v = self.guidance.v_avg
         return self.control.cruise_speed_mps if v is None else v
+
+
+@dataclass(frozen=True)
+class GroundSegmentationParams:
+    """Ground segmentation of one scan (:func:`tubeavoid.perception.segment_ground`).
+
+    A plane is fitted to the points alone: RANSAC hypotheses (point triplets
+    whose normal is within ``max_tilt_deg`` of the vertical, plus horizontal
+    planes at the densest and the lowest dense height-histogram bins) scored
+    on a random subsample, refined by total least squares, then every point
+    at most ``max_height_m`` above the plane is ground. The ground is the
+    support of the scene: a plane with many points below it (the top of a
+    sphere, a roof seen from above) is not the ground.
+    """
+
+    max_height_m: float = 0.08
+    """A point at most this far above the fitted plane is ground, m (every
+    point below it too); with the sensor position known, also the
+    along-ray test of ``max_range_residual_m``. Range noise is along the ray,
+    so a ground point's height error is sigma |sin el| <= sigma: 0.08 m is 4
+    sigma of 0.02 m noise. Obstacles standing on the ground lose the points
+    of their lowest few centimetres; the lowest cap of a sphere resting on the
+    ground faces away from a sensor above it. Measured on 48 scans (ground
+    3/5/10 m below, flat or 3 degrees, noise 0 or 0.02 m, a resting sphere,
+    a pole 4-14 m tall at 4-14 m, a free sphere): at most 0.32 % of the
+    non-ground points taken as ground, at most 0.69 % of a pole, none of a
+    sphere, at most 7 ground points of about 85,000 left out."""
+    max_range_residual_m: float = 0.08
+    """With the sensor position known, a point above the plane is ground only
+    if it lies at most this far before the plane along its own ray, m (and at
+    most ``max_height_m`` above it). Range noise is along the ray, so this
+    is the natural test: 4 sigma of 0.02 m noise at every elevation, while a
+    point h above the ground seen at depression e lies h / sin(e) before the
+    plane: seen at 15 degrees, an obstacle standing on the ground loses only
+    its lowest 0.021 m instead of 0.08 m."""
+    fit_band_m: float = 0.25
+    """Half-width of the inlier band while hypotheses are scored and the
+    plane is refined, m: wider than ``max_height_m`` so that a hypothesis from
+    three noisy points (tilt error up to about 0.8 degrees at 17 m) still
+    collects the far ground."""
+    max_tilt_deg: float = 12.0
+    """Largest angle between the plane's normal and the vertical, degrees:
+    slopes of a few degrees pass with a margin, walls (90) never."""
+    min_points: int = 50
+    """Fewer points in the final band (within ``max_height_m`` of the plane):
+    no ground. Clutter planes of a few points are not the ground; the ground
+    3-10 m below returns tens of thousands."""
+    max_below_fraction: float = 0.05
+    """A plane with more points farther than ``fit_band_m`` below it than
+    this fraction of its inliers is not the ground (a sphere's top, a roof
+    seen from above). 5 %: 1000 clutter points per scan put about 400 below a
+    ground 3 m down, 0.5 % of its 86,000 returns."""
+    ransac_hypotheses: int = 64
+    """Triplets drawn. With 70 % of the points on the ground, a triplet is all
+    ground with probability 0.34: the chance that none of 64 is, 3e-12; the
+    histogram hypotheses cover a scan where the ground is a minority."""
+    sample_points: int = 1024
+    """Random subsample on which hypotheses are scored (with replacement);
+    the score's relative error is about 1 / sqrt(inliers)."""
+    refine_points: int = 8192
+    """Random subsample on which the plane is refined by total least squares;
+    its normal error is well under 0.01 degree at 0.02 m noise."""
+    refine_iterations: int = 3
+    """Total-least-squares passes in the ``fit_band_m`` band before the final
+    pass in the ``max_height_m`` band."""
+    seed: int = 0
+    """Seed of the sampler's own numpy Generator (no global random state):
+    the same points give the same segmentation."""
+
+    def __post_init__(self) -> None:
+        _check_int(self, "min_points", "ransac_hypotheses", "sample_points",
+                   "refine_points", "refine_iterations", "seed")
+        _check_ranges(self, {
+            "max_height_m": _POS, "max_range_residual_m": _POS, "fit_band_m": _POS,
+            "max_tilt_deg": (0.0, 45.0, False),
+            "min_points": (3, 1e12, True), "max_below_fraction": (0.0, 1.0, True),
+            "ransac_hypotheses": (1, 1e6, True), "sample_points": (3, 1e9, True),
+            "refine_points": (3, 1e9, True), "refine_iterations": (0, 100, True),
+            "seed": (0, 2**63 - 1, True),
+        })
+        if self.fit_band_m < self.max_height_m:
+            raise ValueError(
+                "GroundSegmentationParams.fit_band_m must be >= max_height_m, "
+                f"got {self.fit_band_m!r} < {self.max_height_m!r}"
+            )

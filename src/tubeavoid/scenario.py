@@ -42,10 +42,13 @@ from tubeavoid.params import (
     ControllerParams,
     FaultParams,
     LidarParams,
+    ORCAParams,
     SimParams,
     TrackingParams,
     TubeParams,
+    TubeSafeParams,
     VehicleParams,
+    VOParams,
 )
 from tubeavoid.world.obstacles import ObstacleMotion
 
@@ -56,6 +59,9 @@ PARAM_TABLES: dict[str, type] = {
     "tracking": TrackingParams,
     "guidance": TubeParams,
     "cone": ConeParams,
+    "vo": VOParams,
+    "orca": ORCAParams,
+    "tube_safe": TubeSafeParams,
     "sim": SimParams,
     "faults": FaultParams,
 }
