@@ -679,7 +679,7 @@ def build_replay(
         "xaxis": {"title": {"text": "north x (m)"}, "range": [lo[0], hi[0]]},
         # east drawn reversed (range high to low): (north, east, altitude) is a left-handed
         # triad, and the reversal keeps the view of the world unmirrored
-        "yaxis": {"title": {"text": "east y (m)"}, "range": [hi[1], lo[1]]},
+        "yaxis": {"title": {"text": "east y (m)"}, "range": [hi[1], lo[1]], "nticks": 6},
         "zaxis": {"title": {"text": "altitude −z (m)"}, "range": [lo[2], hi[2]]},
         "aspectmode": "manual",
         "aspectratio": {"x": float(aspect[0]), "y": float(aspect[1]), "z": float(aspect[2])},
