@@ -17,6 +17,7 @@ import click
 from click.utils import PacifyFlushWrapper
 
 from tubeavoid.cli_common import AlgorithmChoice, Progress, UserError, check_out, make_out_dir
+from tubeavoid.cli_view import html_option
 
 
 def _load(scenario: str):
@@ -61,9 +62,10 @@ def cli() -> None:
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Folder for the run's result (.npz) and summary (.json).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+@html_option
 @QUIET
 def run(scenario: str, algorithm: str, seed: int | None, out: str | None, as_json: bool,
-        quiet: bool) -> None:
+        html: str | None, quiet: bool) -> None:
     """Fly SCENARIO (a packaged name such as sim1, or a TOML file) once."""
     from tubeavoid.sim import simulate
 
@@ -92,6 +94,10 @@ def run(scenario: str, algorithm: str, seed: int | None, out: str | None, as_jso
     if out_dir is not None:
         result.save(out_dir / f"{stem}.npz")
         (out_dir / f"{stem}.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if html is not None:
+        from tubeavoid.cli_view import write_run_html
+
+        write_run_html(result, html, scen)
     if as_json:
         click.echo(json.dumps(summary))
     else:
@@ -169,6 +175,9 @@ def _register_campaign_commands() -> None:
 
     cli.add_command(campaign)
     cli.add_command(sweep)
+    from tubeavoid.cli_view import view
+
+    cli.add_command(view)
 
 
 _register_campaign_commands()
