@@ -4,343 +4,94 @@ The partition is exactly that of ``scipy.cluster.hierarchy.fcluster(linkage(X,
 "single"), t=cutoff, criterion="distance")``: two points share a cluster when a
 chain of points joins them in which every hop has a Euclidean distance <= cutoff
 (``<=`` is fcluster's tie rule). Distances are computed with the same
-floating-point formula as ``scipy.spatial.distance.pdist``, so ties at exactly
-the cutoff are decided identically.
+floating-point formula as ``scipy.spatial.distance.pdist``, ``sqrt((dx*dx +
+dy*dy) + dz*dz)``, so ties at exactly the cutoff are decided identically.
 
-No N^2 distance matrix is formed. Two exact strategies, chosen by density:
+Algorithm (one compiled path, numba, no N^2 distance matrix):
 
-* sparse clouds: ``cKDTree.query_pairs`` on the points, then connected
-  components of the pair graph;
-* dense clouds (LiDAR returns on a surface put tens to hundreds of points within
-  the cutoff of each point, so the pair count, not N, would dominate): points
-  are binned into cubic cells of side slightly below ``cutoff / sqrt(3)``, so
-  every cell is a clique of the graph and is contracted to one node. Cells at
-  most two apart per axis (the only ones that can hold a linked pair) are joined
-  when their representative points are within the cutoff; only the cell pairs
-  still in different components after that cheap pass are tested point by
-  point. Skipping a cell pair whose cells are already connected cannot change
-  the components, so the result is exact.
+1. Points are binned into cubic cells of side ``h = cutoff / sqrt(3) * (1 -
+   _CELL_SLACK)``. Every cell is a clique of the linkage graph (its diagonal is
+   below the cutoff), so cells, not points, are the nodes of a union-find.
+   Points are ordered by cell with an LSD radix sort of the integer cell keys.
+2. A point pair within the cutoff lies in cells at most two apart per axis
+   (``cutoff / h < 2``). The candidate cell pairs are enumerated by a merge join
+   over the sorted keys (13 monotone pointers, one per row (di, dj) of the
+   forward half of the 5 x 5 neighbourhood): no hashing, no per-cell search.
+   Face, edge and corner neighbours (one apart) are joined first, then cells
+   two apart, which then mostly already share a component.
+3. A candidate pair whose cells are already in one component is skipped (it
+   cannot change the components). Otherwise the pair is linked when some point
+   pair is within the cutoff: points of the first cell farther than the cutoff
+   from the second cell's bounding box are skipped, the rest tested with the
+   exact formula, stopping at the first link. The box tests use the same
+   formula on per-axis gaps; every floating-point step is monotone, so a box
+   gap above the cutoff proves every pair distance above it (exact pruning).
+
+Cost: O(N) for binning and sorting (a few radix passes), O(C) pointer steps
+for C occupied cells, and point-pair tests only between cells not yet
+connected. Dense close-range returns (hundreds of points per cell) cost about
+what sparse clouds cost per point.
+
+Exactness of the binning: a computed cell boundary is off its ideal place by
+at most about ``2.2e-16 * M`` (M the largest coordinate offset from the
+cloud's minimum corner), so the clique argument holds while that is far below
+``_CELL_SLACK * cutoff``. The documented bounds guarantee it with a margin of
+6: finite coordinates must satisfy ``|x| <= COORD_MAX_M`` and ``|x| <=
+COORD_PER_CUTOFF_MAX * cutoff`` (ValueError otherwise). Where the integer key
+space of the padded grid would not fit in int64 (clouds spread over more than
+about 1.6 million cells per axis), the cell indices of each axis are first
+compressed to their ranks with gaps capped at 3 (differences below 3, the
+only ones that matter, are kept exactly), which changes no result.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+from numba import njit
 
-_CELL_SLACK = 1e-6
+COORD_MAX_M = 1.0e6
+"""Largest accepted |coordinate|, m: 1000 km, far beyond any sensor range; past
+it a finite row is a ValueError (it is a unit or frame error, not a return)."""
+COORD_PER_CUTOFF_MAX = 1.0e12
+"""Largest accepted |coordinate| / cutoff: keeps the rounding of the cell
+binning (about 2.2e-16 of the coordinates) six times below the cell slack
+(module docstring), so that the partition stays exactly scipy's."""
+
+_CELL_SLACK = 1e-2
 """Relative shrink of the cell side below cutoff/sqrt(3): keeps every in-cell
-distance strictly below the cutoff despite rounding in the binning."""
-_PAIR_INFLATE = 1e-9
-"""Relative inflation of kd-tree search radii; candidates are then filtered by
-the exact pdist formula."""
-_EXHAUSTIVE_CHUNK = 1_000_000
-"""Point pairs evaluated at once in the point-by-point pass (bounds memory)."""
-_FILTERED_PAIR_MIN = 16_384
-"""Point pairs of a cell pair from which its points are first narrowed to those
-near the other cell's bounding box (dense close-range returns: cells of
-hundreds of points, of which only a face layer can link)."""
-_LOOKUP_TABLE_MAX = 1 << 23
-"""Largest padded cell-key space (entries) for which a dense lookup table is built."""
-_UNION_FIND_ROUNDS = 40
-"""Hook-and-shortcut rounds before handing over to scipy's connected_components."""
+distance below the cutoff despite rounding in the binning (bound in the module
+docstring); 1 % more cells per axis costs nothing measurable."""
+_KEY_SPACE_MAX = float(2**62)
+"""Largest padded key space (cells) kept as plain int64 keys before the
+per-axis cell indices are rank-compressed."""
+_RADIX_BITS = 12
+"""Widest digit of the LSD radix sort (4096 buckets: fits in L1 cache)."""
 
-_DENSE_POINTS_PER_CLIQUE = 1.5
-"""Mean points per occupied clique cell from which the contraction is used;
-sparser clouds use the plain cell list (all point pairs in adjacent cells)."""
-_CELL_LIST_MAX_PAIRS_PER_POINT = 64
-"""Candidate pairs per point above which the cell list gives way to contraction."""
+# Forward half of the 3 x 3 (di, dj) coarse neighbourhood: the own row (dk = +1
+# only), then rows (0, 1) and (1, -1..1), each a run of dk in [-1, 1].
+_ROW_DI = np.array([0, 0, 1, 1, 1], dtype=np.int64)
+_ROW_DJ = np.array([0, 1, -1, 0, 1], dtype=np.int64)
 
 
-def _half_rows(reach: int) -> list[tuple[int, int, int, int]]:
-    """Rows (di, dj, dk_min, dk_max) of the lexicographically positive half of
-    the neighbourhood {-reach..reach}^3: each row is a contiguous run of keys."""
-    rows = [(0, 0, 1, reach)]
-    rows += [(0, dj, -reach, reach) for dj in range(1, reach + 1)]
-    rows += [
-        (di, dj, -reach, reach) for di in range(1, reach + 1) for dj in range(-reach, reach + 1)
-    ]
-    return rows
+def _fine_masks() -> np.ndarray:
+    """Bit masks of the fine cells sb (0..7) of the coarse cell at offset ``code``
+    (row r, dk: r * 3 + dk + 1) that are one apart (``[0]``) or two apart
+    (``[1]``, Chebyshev, in fine cells) from fine cell sa: ``[far, code, sa]``.
+    Fine cells three apart cannot hold a linked pair."""
+    masks = np.zeros((2, 3 * _ROW_DI.size, 8), dtype=np.int64)
+    bits = np.array([[(s >> 2) & 1, (s >> 1) & 1, s & 1] for s in range(8)])
+    for r in range(_ROW_DI.size):
+        for dk in (-1, 0, 1):
+            coarse = 2 * np.array([_ROW_DI[r], _ROW_DJ[r], dk])
+            reach = np.abs(coarse[None, None, :] + bits[None, :, :] - bits[:, None, :]).max(axis=2)
+            for far, want in ((0, reach <= 1), (1, reach == 2)):
+                masks[far, r * 3 + dk + 1] = (want * (1 << np.arange(8))[None, :]).sum(axis=1)
+    return masks
 
 
-_ROWS_1 = _half_rows(1)
-
-
-def _dist(c: tuple[np.ndarray, np.ndarray, np.ndarray], ia: np.ndarray, ib: np.ndarray):
-    """Distance between rows ia and ib of the column arrays c, bit-identical to pdist."""
-    dx = c[0][ia] - c[0][ib]
-    dy = c[1][ia] - c[1][ib]
-    dz = c[2][ia] - c[2][ib]
-    # Same summation order as scipy's pdist kernel: ((dx^2 + dy^2) + dz^2).
-    return np.sqrt(dx * dx + dy * dy + dz * dz)
-
-
-def _components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """Component id (a node index in it) of each of n nodes, undirected edges (i, j).
-
-    Vectorised union-find (hook larger root onto smaller, then pointer-jump);
-    an order of magnitude cheaper than building a scipy sparse graph for the
-    graph sizes met here. Falls back to scipy for pathological inputs.
-    """
-    parent = np.arange(n)
-    for _ in range(_UNION_FIND_ROUNDS):
-        pu = parent[i]
-        pv = parent[j]
-        differ = pu != pv
-        if not differ.any():
-            return parent
-        i, j, pu, pv = i[differ], j[differ], pu[differ], pv[differ]
-        np.minimum.at(parent, np.maximum(pu, pv), np.minimum(pu, pv))
-        while True:
-            jumped = parent[parent]
-            if np.array_equal(jumped, parent):
-                break
-            parent = jumped
-    # Finish on the graph of current roots, then compose with the hooks so far.
-    graph = csr_matrix((np.ones(i.size, dtype=np.int8), (parent[i], parent[j])), shape=(n, n))
-    _, comp = connected_components(graph, directed=False)
-    return comp[parent]
-
-
-def _sparse_components(c: tuple[np.ndarray, ...], pts: np.ndarray, cutoff: float):
-    tree = cKDTree(pts)
-    pairs = tree.query_pairs(cutoff * (1.0 + _PAIR_INFLATE), output_type="ndarray")
-    i, j = pairs[:, 0], pairs[:, 1]
-    keep = _dist(c, i, j) <= cutoff
-    return _components(pts.shape[0], i[keep], j[keep])
-
-
-def _neighbour_cell_pairs(ukey: np.ndarray, stride: tuple[int, int], n_keys: int, rows):
-    """Pairs (a, b) of distinct occupied cells within the row set, each pair once.
-
-    ``ukey`` are the sorted padded keys of the occupied cells and ``n_keys`` the
-    size of the padded key space. A dense lookup table is used when it is small
-    (one gather per neighbour offset); otherwise sorted-key searches.
-    """
-    if n_keys <= _LOOKUP_TABLE_MAX:
-        offs = np.array(
-            [
-                di * stride[0] + dj * stride[1] + dk
-                for di, dj, k0, k1 in rows
-                for dk in range(k0, k1 + 1)
-            ]
-        )
-        # Zero-initialised (calloc: untouched pages cost nothing); entry = cell + 1.
-        table = np.zeros(n_keys, dtype=np.int32)
-        table[ukey] = np.arange(1, ukey.size + 1, dtype=np.int32)
-        nb = table[ukey[:, None] + offs[None, :]].ravel()
-        flat = np.flatnonzero(nb)
-        return flat // offs.size, nb[flat].astype(np.int64) - 1
-    sa, sb = [], []
-    for di, dj, k0, k1 in rows:
-        off = di * stride[0] + dj * stride[1]
-        lo = np.searchsorted(ukey, ukey + off + k0, side="left")
-        hi = np.searchsorted(ukey, ukey + off + k1, side="right")
-        cnt = hi - lo
-        if not cnt.any():
-            continue
-        a = np.repeat(np.arange(ukey.size), cnt)
-        sa.append(a)
-        sb.append(np.arange(a.size) - np.repeat(np.cumsum(cnt) - cnt - lo, cnt))
-    if not sa:
-        empty = np.zeros(0, dtype=np.int64)
-        return empty, empty
-    return np.concatenate(sa), np.concatenate(sb)
-
-
-_FAR_OFFSETS = np.array(
-    [
-        (di, dj, dk)
-        for di in range(-2, 3)
-        for dj in range(-2, 3)
-        for dk in range(-2, 3)
-        if max(abs(di), abs(dj), abs(dk)) == 2
-    ]
-)
-"""Cell offsets two apart on some axis (and at most two on every axis)."""
-
-
-_BOX_FILTER_MAX = 1_000_000
-"""Largest (cells x components) table for the component bounding-box filter."""
-
-
-def _near_other_components(cells: np.ndarray, comp: np.ndarray, cell_ijk: np.ndarray):
-    """The ``cells`` within two cells (per axis) of the cell-index bounding box
-    of a component other than their own: the only ones that can have a
-    partner two apart in another component."""
-    uc, inv = np.unique(comp, return_inverse=True)
-    if uc.size * cells.size > _BOX_FILTER_MAX:
-        return cells
-    o = np.argsort(inv, kind="stable")
-    first = np.flatnonzero(np.concatenate(([True], inv[o][1:] != inv[o][:-1])))
-    box_lo = np.minimum.reduceat(cell_ijk[o], first, axis=0)
-    box_hi = np.maximum.reduceat(cell_ijk[o], first, axis=0)
-    ci = cell_ijk[cells]
-    # Chebyshev gap (in cells) from each cell to each component's box.
-    gap = None
-    for k in range(3):
-        c = ci[:, k : k + 1]
-        g_k = np.maximum(box_lo[None, :, k] - c, c - box_hi[None, :, k])
-        gap = g_k if gap is None else np.maximum(gap, g_k, out=gap)
-    gap[np.arange(cells.size), inv[cells]] = 3  # own component: not a partner
-    return cells[(gap <= 2).any(axis=1)]
-
-
-def _far_cell_pairs(
-    ukey: np.ndarray, cells: np.ndarray, comp: np.ndarray, stride, cell_ijk: np.ndarray
-):
-    """Pairs (a, b), each once, of occupied cells two apart with a in ``cells``
-    and a, b in different components ``comp``.
-
-    ``ukey`` are the sorted padded keys of the occupied cells (padding 2, so
-    no offset wraps into another row of the key space) and ``cell_ijk`` their
-    integer cell coordinates.
-    """
-    cells = _near_other_components(cells, comp, cell_ijk)
-    offs = _FAR_OFFSETS @ np.array([stride[0], stride[1], 1])
-    want = ukey[cells][:, None] + offs[None, :]
-    idx = np.minimum(np.searchsorted(ukey, want), ukey.size - 1)
-    hit = ukey[idx] == want
-    a = np.repeat(cells, offs.size).reshape(want.shape)[hit]
-    b = idx[hit]
-    keep = comp[a] != comp[b]
-    a, b = a[keep], b[keep]
-    # A pair with both cells in ``cells`` was found from each side: keep one.
-    in_cells = np.zeros(ukey.size, dtype=bool)
-    in_cells[cells] = True
-    keep = ~in_cells[b] | (a < b)
-    return a[keep], b[keep]
-
-
-def _dense_components(c, cutoff: float, binned, side: float):
-    """Point component ids by cell contraction (see module docstring)."""
-    ijk, lo, order, skey, starts, stride = binned
-    n = order.size
-    n_cells = starts.size
-    is_start = np.zeros(n, dtype=bool)
-    is_start[starts] = True
-    cell_sorted = np.cumsum(is_start) - 1
-    counts = np.diff(np.append(starts, n))
-    cs = tuple(col[order] for col in c)
-
-    # Representative: the point nearest its cell centre, so that face-adjacent
-    # cells of a dense surface pass the cheap test.
-    dc = sum((c[k] - (lo[k] + (ijk[:, k] + 0.5) * side)) ** 2 for k in range(3))[order]
-    best = np.minimum.reduceat(dc, starts)
-    is_best = dc <= best[cell_sorted]
-    cand = np.flatnonzero(is_best)
-    first = np.ones(cand.size, dtype=bool)
-    first[1:] = cell_sorted[cand[1:]] != cell_sorted[cand[:-1]]
-    rep = cand[first]
-
-    # Adjacent cells first (one apart per axis), then cells two apart, which
-    # matter only between different components of the first pass: they are
-    # enumerated from the cells outside its largest component (a dense cap is
-    # mostly one component; rim fragments are the few cells outside).
-    ukey = skey[starts]
-    ca, cb = _neighbour_cell_pairs(ukey, stride[:2], stride[2], _ROWS_1)
-    linked = _dist(cs, rep[ca], rep[cb]) <= cutoff
-    comp = _components(n_cells, ca[linked], cb[linked])
-    outside = np.flatnonzero(comp != np.argmax(np.bincount(comp, minlength=n_cells)))
-    if outside.size:
-        fa, fb = _far_cell_pairs(ukey, outside, comp, stride[:2], ijk[order[starts]])
-        far_linked = _dist(cs, rep[fa], rep[fb]) <= cutoff
-        if far_linked.any():
-            comp = _components(n_cells, comp[fa[far_linked]], comp[fb[far_linked]])[comp]
-        ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
-
-    todo = comp[ca] != comp[cb]
-    if todo.any():
-        ta, tb = ca[todo], cb[todo]
-        # Drop pairs whose point bounding boxes are farther apart than the cutoff.
-        gap2 = np.zeros(ta.size)
-        for k in range(3):
-            bmin = np.minimum.reduceat(cs[k], starts)
-            bmax = np.maximum.reduceat(cs[k], starts)
-            g = np.maximum(0.0, np.maximum(bmin[tb] - bmax[ta], bmin[ta] - bmax[tb]))
-            gap2 += g * g
-        near = gap2 <= (cutoff * (1.0 + _PAIR_INFLATE)) ** 2
-        ta, tb = ta[near], tb[near]
-        if ta.size:
-            found = _cell_pairs_linked(cs, starts, counts, ta, tb, cutoff)
-            if found.any():
-                # Merge the components so far (ids are node indices) along the new links.
-                comp = _components(n_cells, comp[ta[found]], comp[tb[found]])[comp]
-
-    out = np.empty(n, dtype=np.int64)
-    out[order] = comp[cell_sorted]
-    return out
-
-
-def _cell_pairs_linked(cs, starts, counts, ca, cb, cutoff: float) -> np.ndarray:
-    """Per cell pair (ca, cb): does some point pair lie within the cutoff?"""
-    na, nb = counts[ca], counts[cb]
-    sizes = na * nb
-    found = np.zeros(ca.size, dtype=bool)
-    big = sizes > _FILTERED_PAIR_MIN
-    # Large pairs (dense close-range returns, or degenerate input such as
-    # thousands of near-duplicates): narrow each side to the points near the
-    # other's bounding box, then test the rest.
-    pts = np.column_stack(cs)
-    for k in np.flatnonzero(big):
-        a = pts[starts[ca[k]] : starts[ca[k]] + na[k]]
-        b = pts[starts[cb[k]] : starts[cb[k]] + nb[k]]
-        found[k] = _boxed_sets_linked(a, b, cutoff)
-    small = np.flatnonzero(~big)
-    csum = np.cumsum(sizes[small])
-    lo = 0
-    while lo < small.size:
-        base = csum[lo] - sizes[small[lo]]
-        hi = max(int(np.searchsorted(csum, base + _EXHAUSTIVE_CHUNK, side="right")), lo + 1)
-        sel = small[lo:hi]
-        s = sizes[sel]
-        pair = np.repeat(sel, s)
-        local = np.arange(pair.size) - np.repeat(np.cumsum(s) - s, s)
-        ia = starts[ca[pair]] + local // nb[pair]
-        ib = starts[cb[pair]] + local % nb[pair]
-        found[pair[_dist(cs, ia, ib) <= cutoff]] = True
-        lo = hi
-    return found
-
-
-def _boxed_sets_linked(a: np.ndarray, b: np.ndarray, cutoff: float) -> bool:
-    """:func:`_sets_linked` after dropping the points of each set farther than
-    the cutoff from the other set's bounding box (they cannot be in a linked
-    pair); small remainders are tested pair by pair."""
-    r = cutoff * (1.0 + _PAIR_INFLATE)
-    a_lo, a_hi = a.min(axis=0) - r, a.max(axis=0) + r
-    b_lo, b_hi = b.min(axis=0) - r, b.max(axis=0) + r
-    a = a[((a >= b_lo) & (a <= b_hi)).all(axis=1)]
-    b = b[((b >= a_lo) & (b <= a_hi)).all(axis=1)]
-    if a.shape[0] == 0 or b.shape[0] == 0:
-        return False
-    if a.shape[0] * b.shape[0] > _FILTERED_PAIR_MIN:
-        return _sets_linked(a, b, cutoff)
-    cols = tuple(np.concatenate([a[:, k], b[:, k]]) for k in range(3))
-    ia = np.repeat(np.arange(a.shape[0]), b.shape[0])
-    ib = a.shape[0] + np.tile(np.arange(b.shape[0]), a.shape[0])
-    return bool(np.any(_dist(cols, ia, ib) <= cutoff))
-
-
-def _sets_linked(a: np.ndarray, b: np.ndarray, cutoff: float) -> bool:
-    """True if some a-b point pair has pdist distance <= cutoff (exact)."""
-    tree = cKDTree(b)
-    r = cutoff * (1.0 + _PAIR_INFLATE)
-    dist, idx = tree.query(a, k=1, distance_upper_bound=r)
-    close = np.flatnonzero(np.isfinite(dist))
-    if close.size == 0:
-        return False
-    cols = tuple(np.concatenate([a[:, k], b[:, k]]) for k in range(3))
-    if np.any(_dist(cols, close, a.shape[0] + idx[close]) <= cutoff):
-        return True
-    # The tree's nearest may differ from pdist's by rounding: check all
-    # candidates of the (few) points with a neighbour near the cutoff.
-    for i in close:
-        cand = np.asarray(tree.query_ball_point(a[i], r), dtype=np.int64)
-        if np.any(_dist(cols, np.full(cand.size, i), a.shape[0] + cand) <= cutoff):
-            return True
-    return False
+_FINE_MASK = _fine_masks()
 
 
 def cluster_points(points: np.ndarray, cutoff: float = 0.4) -> np.ndarray:
@@ -365,8 +116,9 @@ def cluster_points(points: np.ndarray, cutoff: float = 0.4) -> np.ndarray:
     Raises
     ------
     ValueError
-        If ``points`` is not (N, 3) (or empty), or ``cutoff`` is not a positive
-        finite number.
+        If ``points`` is not (N, 3) (or empty), ``cutoff`` is not a positive
+        finite number, or a finite coordinate exceeds ``COORD_MAX_M`` (1e6 m)
+        or ``COORD_PER_CUTOFF_MAX`` (1e12) times the cutoff in magnitude.
     """
     pts = np.asarray(points, dtype=np.float64)
     if pts.size == 0 and (pts.ndim == 1 or (pts.ndim == 2 and pts.shape[1] in (0, 3))):
@@ -381,103 +133,292 @@ def cluster_points(points: np.ndarray, cutoff: float = 0.4) -> np.ndarray:
     # A flat reduction first: the per-row test is only needed with bad rows.
     if np.isfinite(pts).all():
         finite = slice(None)
-        p = pts
+        p = np.ascontiguousarray(pts)
     else:
         finite = np.isfinite(pts).all(axis=1)
-        p = pts[finite]
+        p = np.ascontiguousarray(pts[finite])
     if p.shape[0] == 0:
         return labels
-    comp = _components_of(p, cutoff)
-
-    # Number clusters in order of their first row: map each component to its
-    # smallest row, then rank the distinct smallest rows.
-    n = p.shape[0]
-    first = np.full(n, n)
-    np.minimum.at(first, comp, np.arange(n))
-    root_row = first[comp]
-    is_root = np.zeros(n, dtype=bool)
-    is_root[root_row] = True
-    labels[finite] = (np.cumsum(is_root) - 1)[root_row]
+    biggest = float(np.abs(p).max())
+    if biggest > COORD_MAX_M:
+        raise ValueError(
+            f"points: |coordinate| {biggest!r} m exceeds the bound COORD_MAX_M = "
+            f"{COORD_MAX_M:g} m (a unit or frame error?)"
+        )
+    if biggest > COORD_PER_CUTOFF_MAX * cutoff:
+        raise ValueError(
+            f"points: |coordinate| {biggest!r} m exceeds COORD_PER_CUTOFF_MAX = "
+            f"{COORD_PER_CUTOFF_MAX:g} times the cutoff {cutoff:g} m (exact binning bound)"
+        )
+    labels[finite] = _single_linkage(p, cutoff)
     return labels
 
 
-def _bin(p: np.ndarray, lo: np.ndarray, hi: np.ndarray, side: float, pad: int):
-    """Bin points into cubic cells of ``side`` (m); None if keys would overflow.
-
-    ``lo`` and ``hi`` are the per-axis minimum and maximum of ``p``.
-
-    Returns (ijk, lo, order, skey, starts, strides): cell index per point
-    (unpadded, relative to ``lo``, the cloud's minimum corner), the sort order of
-    the padded keys, the sorted keys, the first sorted position of each occupied
-    cell, and (i stride, j stride, size of the padded key space).
-    """
-    pdims = np.floor((hi - lo) / side) + 1.0 + 2 * pad
-    if np.prod(pdims) > 2.0**62:
-        return None
-    ijk = np.floor((p - lo) / side).astype(np.int64)
-    stride = (int(pdims[1] * pdims[2]), int(pdims[2]))
-    key = (ijk[:, 0] + pad) * stride[0] + (ijk[:, 1] + pad) * stride[1] + (ijk[:, 2] + pad)
-    order = np.argsort(key)
-    skey = key[order]
-    starts = np.flatnonzero(np.concatenate(([True], skey[1:] != skey[:-1])))
-    return ijk, lo, order, skey, starts, (stride[0], stride[1], int(np.prod(pdims)))
+@njit(cache=True, inline="always")
+def _find(parent: np.ndarray, a: int) -> int:
+    """Root of node a, halving the path on the way."""
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
 
 
-def _cell_list_components(c, cutoff: float, binned):
-    """Components from all point pairs in the same or adjacent cutoff-sized cells.
-
-    Returns None when that would enumerate too many pairs (clustered input).
-    """
-    _, _, order, skey, starts, stride = binned
-    n = order.size
-    counts = np.diff(np.append(starts, n))
-    ca, cb = _neighbour_cell_pairs(skey[starts], stride[:2], stride[2], _ROWS_1)
-    n_pairs = np.sum(counts[ca] * counts[cb]) + np.sum(counts * (counts - 1))
-    if n_pairs > _CELL_LIST_MAX_PAIRS_PER_POINT * n:
-        return None
-    cs = tuple(col[order] for col in c)
-    # Same-cell pairs: enumerate the full n_a x n_a block, keep i < j.
-    multi = np.flatnonzero(counts > 1)
-    ia_list, ib_list = [], []
-    for a_cells, b_cells, same in ((ca, cb, False), (multi, multi, True)):
-        na, nb = counts[a_cells], counts[b_cells]
-        sizes = na * nb
-        pair = np.repeat(np.arange(a_cells.size), sizes)
-        local = np.arange(pair.size) - np.repeat(np.cumsum(sizes) - sizes, sizes)
-        la, lb = local // nb[pair], local % nb[pair]
-        if same:
-            keep = la < lb
-            pair, la, lb = pair[keep], la[keep], lb[keep]
-        ia_list.append(starts[a_cells[pair]] + la)
-        ib_list.append(starts[b_cells[pair]] + lb)
-    ia = np.concatenate(ia_list)
-    ib = np.concatenate(ib_list)
-    keep = _dist(cs, ia, ib) <= cutoff
-    comp = _components(n, ia[keep], ib[keep])
-    out = np.empty(n, dtype=np.int64)
-    out[order] = comp
-    return out
+@njit(cache=True)
+def _radix_order(key: np.ndarray, n_keys: int):
+    """Stable sort of non-negative int64 keys below ``n_keys``: (order, sorted keys)."""
+    n = key.size
+    bits = 1
+    while (1 << bits) < n_keys:
+        bits += 1
+    passes = (bits + _RADIX_BITS - 1) // _RADIX_BITS
+    width = (bits + passes - 1) // passes
+    mask = (1 << width) - 1
+    order = np.arange(n)
+    k = key.copy()
+    order2 = np.empty(n, dtype=np.int64)
+    k2 = np.empty(n, dtype=np.int64)
+    count = np.empty((1 << width) + 1, dtype=np.int64)
+    shift = 0
+    for _ in range(passes):
+        count[:] = 0
+        for i in range(n):
+            count[((k[i] >> shift) & mask) + 1] += 1
+        for d in range(1, count.size):
+            count[d] += count[d - 1]
+        for i in range(n):
+            d = (k[i] >> shift) & mask
+            pos = count[d]
+            count[d] = pos + 1
+            order2[pos] = order[i]
+            k2[pos] = k[i]
+        order, order2 = order2, order
+        k, k2 = k2, k
+        shift += width
+    return order, k
 
 
-def _components_of(p: np.ndarray, cutoff: float) -> np.ndarray:
-    """Component id (in [0, N), arbitrary) of each row of a finite (N, 3) cloud."""
+@njit(cache=True)
+def _compress_axis(idx: np.ndarray) -> int:
+    """Replace cell indices by ranks with gaps capped at 3, in place; returns the
+    largest new index. Differences below 3 are kept, larger ones stay >= 3."""
+    o = np.argsort(idx, kind="mergesort")
+    prev = idx[o[0]]
+    cur = 0
+    for t in range(o.size):
+        v = idx[o[t]]
+        if v != prev:
+            cur += min(v - prev, 3)
+            prev = v
+        idx[o[t]] = cur
+    return cur
+
+
+@njit(cache=True)
+def _cells_linked(sp: np.ndarray, start: np.ndarray, box: np.ndarray, a: int, b: int, cutoff):
+    """Is some point pair of fine cells a and b within the cutoff (pdist formula)?
+
+    Box gaps use the same formula on per-axis gaps: rounding is monotone, so a
+    gap above the cutoff proves every pair distance above it."""
+    gx = max(box[b, 0] - box[a, 3], box[a, 0] - box[b, 3], 0.0)
+    gy = max(box[b, 1] - box[a, 4], box[a, 1] - box[b, 4], 0.0)
+    gz = max(box[b, 2] - box[a, 5], box[a, 2] - box[b, 5], 0.0)
+    if math.sqrt(gx * gx + gy * gy + gz * gz) > cutoff:
+        return False
+    for i in range(start[a], start[a + 1]):
+        x, y, z = sp[i, 0], sp[i, 1], sp[i, 2]
+        gx = max(box[b, 0] - x, x - box[b, 3], 0.0)
+        gy = max(box[b, 1] - y, y - box[b, 4], 0.0)
+        gz = max(box[b, 2] - z, z - box[b, 5], 0.0)
+        if math.sqrt(gx * gx + gy * gy + gz * gz) > cutoff:
+            continue
+        for j in range(start[b], start[b + 1]):
+            dx = x - sp[j, 0]
+            dy = y - sp[j, 1]
+            dz = z - sp[j, 2]
+            # Summation order of scipy's pdist kernel: ((dx^2 + dy^2) + dz^2).
+            if math.sqrt(dx * dx + dy * dy + dz * dz) <= cutoff:
+                return True
+    return False
+
+
+@njit(cache=True)
+def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
+    """Labels (0..K-1, in order of first row) of a finite (N, 3) cloud."""
     n = p.shape[0]
-    if n == 1:
-        return np.zeros(1, dtype=np.int64)
-    c = (p[:, 0].copy(), p[:, 1].copy(), p[:, 2].copy())
-    lo = np.array([col.min() for col in c])
-    hi = np.array([col.max() for col in c])
-    # The cell arguments need binning rounding far below the slack; for absurd
-    # coordinates (or keys overflowing int64) use the kd-tree path.
-    if max(np.abs(lo).max(), np.abs(hi).max()) * 1e-12 > cutoff * _CELL_SLACK * 1e-2:
-        return _sparse_components(c, p, cutoff)
-    side = cutoff / np.sqrt(3.0) * (1.0 - _CELL_SLACK)
-    cliques = _bin(p, lo, hi, side, pad=2)
-    if cliques is None:
-        return _sparse_components(c, p, cutoff)
-    if n / cliques[4].size < _DENSE_POINTS_PER_CLIQUE:
-        # Sparse: cutoff-sized cells, every linked pair in the same or adjacent cells.
-        comp = _cell_list_components(c, cutoff, _bin(p, lo, hi, cutoff * (1.0 + _CELL_SLACK), 1))
-        if comp is not None:
-            return comp
-    return _dense_components(c, cutoff, cliques, side)
+    side = 0.5 * cutoff * (1.0 + _CELL_SLACK)
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for ax in range(3):
+        lo[ax] = p[:, ax].min()
+        hi[ax] = p[:, ax].max()
+
+    # 1. Fine cell indices per axis; coarse cells are 2 x 2 x 2 fine cells,
+    # padded by one coarse cell so that no neighbour offset wraps.
+    idx = np.empty((3, n), dtype=np.int64)
+    for i in range(n):
+        for ax in range(3):
+            idx[ax, i] = int(math.floor((p[i, ax] - lo[ax]) / side))
+    top = np.empty(3, dtype=np.int64)
+    space = 8.0
+    for ax in range(3):
+        top[ax] = int(math.floor((hi[ax] - lo[ax]) / side))
+        space *= top[ax] // 2 + 3.0
+    if space > _KEY_SPACE_MAX:
+        space = 8.0
+        for ax in range(3):
+            top[ax] = _compress_axis(idx[ax])
+            space *= top[ax] // 2 + 3.0
+        if space > _KEY_SPACE_MAX:
+            raise ValueError("points: cloud too large and too spread for the cell grid")
+    s1 = top[2] // 2 + 3
+    s0 = (top[1] // 2 + 3) * s1
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        ci = idx[0, i]
+        cj = idx[1, i]
+        ck = idx[2, i]
+        coarse = ((ci >> 1) + 1) * s0 + ((cj >> 1) + 1) * s1 + (ck >> 1) + 1
+        key[i] = coarse * 8 + ((ci & 1) << 2) + ((cj & 1) << 1) + (ck & 1)
+    # Exact key-space size (the float product above only guards overflow).
+    order, skey = _radix_order(key, 8 * (top[0] // 2 + 3) * s0)
+
+    # Fine cells (first sorted point, sub-cell code, point bounding box) and
+    # coarse cells (first fine cell, key).
+    n_fine = 1
+    n_coarse = 1
+    for t in range(1, n):
+        if skey[t] != skey[t - 1]:
+            n_fine += 1
+            if skey[t] >> 3 != skey[t - 1] >> 3:
+                n_coarse += 1
+    start = np.empty(n_fine + 1, dtype=np.int64)
+    fsub = np.empty(n_fine, dtype=np.int64)
+    box = np.empty((n_fine, 6))
+    cstart = np.empty(n_coarse + 1, dtype=np.int64)
+    ckey = np.empty(n_coarse, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
+    sp = np.empty((n, 3))
+    f = -1
+    c = -1
+    for t in range(n):
+        i = order[t]
+        if t == 0 or skey[t] != skey[t - 1]:
+            f += 1
+            start[f] = t
+            fsub[f] = skey[t] & 7
+            if t == 0 or skey[t] >> 3 != skey[t - 1] >> 3:
+                c += 1
+                cstart[c] = f
+                ckey[c] = skey[t] >> 3
+            for ax in range(3):
+                box[f, ax] = p[i, ax]
+                box[f, 3 + ax] = p[i, ax]
+        cell_of[i] = f
+        for ax in range(3):
+            v = p[i, ax]
+            sp[t, ax] = v
+            box[f, ax] = min(box[f, ax], v)
+            box[f, 3 + ax] = max(box[f, 3 + ax], v)
+    start[n_fine] = n
+    cstart[n_coarse] = n_fine
+
+    # 2. Neighbouring coarse cell pairs: merge join of the sorted coarse keys
+    # with themselves shifted by each forward row's offset. The advance is
+    # branch-free and candidates are written unconditionally (counted only
+    # when in the window): the sparse case is bound by this loop.
+    # At most 13 forward neighbours per coarse cell (untouched capacity is free).
+    pair_a = np.empty(13 * n_coarse, dtype=np.int64)
+    pair_b = np.empty(13 * n_coarse, dtype=np.int64)
+    pair_d = np.empty(13 * n_coarse, dtype=np.int64)
+    n_pairs = 0
+    win_a = np.empty(n_coarse + 1, dtype=np.int64)
+    win_q = np.empty(n_coarse + 1, dtype=np.int64)
+    for r in range(_ROW_DI.size):
+        off = _ROW_DI[r] * s0 + _ROW_DJ[r] * s1
+        d_lo = 1 if r == 0 else -1
+        width = 1 - d_lo
+        a = 0
+        q = 0
+        m = 0
+        while a < n_coarse and q < n_coarse:
+            x = ckey[a] + off + d_lo
+            y = ckey[q]
+            behind = y < x
+            win_a[m] = a
+            win_q[m] = q
+            m += (not behind) & (y - x <= width)
+            q += behind
+            a += 1 - behind
+        for t in range(m):
+            a = win_a[t]
+            x = ckey[a] + off + d_lo
+            q = win_q[t]
+            while q < n_coarse and ckey[q] - x <= width:
+                pair_a[n_pairs] = a
+                pair_b[n_pairs] = q
+                pair_d[n_pairs] = r * 3 + ckey[q] - x + d_lo + 1
+                n_pairs += 1
+                q += 1
+
+    # 3. Union-find over fine cells (cliques): fine cells one apart first (within
+    # a coarse cell, then across coarse pairs), then two apart, which by then
+    # mostly share a component and are skipped.
+    parent = np.arange(n_fine)
+    for c in range(n_coarse):
+        for fa in range(cstart[c], cstart[c + 1]):
+            ra = _find(parent, fa)
+            for fb in range(fa + 1, cstart[c + 1]):
+                rb = _find(parent, fb)
+                if ra != rb and _cells_linked(sp, start, box, fa, fb, cutoff):
+                    parent[max(ra, rb)] = min(ra, rb)
+                    ra = min(ra, rb)
+    # A coarse cell all of whose fine cells share a root is "unified" (uni =
+    # one of them): a pair of unified coarse cells in one component is
+    # skipped whole, and one link joins it whole.
+    uni = np.empty(n_coarse, dtype=np.int64)
+    for far in range(2):
+        for c in range(n_coarse):
+            f0 = cstart[c]
+            r0 = _find(parent, f0)
+            uni[c] = f0
+            for f in range(f0 + 1, cstart[c + 1]):
+                if _find(parent, f) != r0:
+                    uni[c] = -1
+                    break
+        for t in range(n_pairs):
+            a = pair_a[t]
+            b = pair_b[t]
+            whole = uni[a] >= 0 and uni[b] >= 0
+            if whole and _find(parent, uni[a]) == _find(parent, uni[b]):
+                continue
+            code = pair_d[t]
+            done = False
+            for fa in range(cstart[a], cstart[a + 1]):
+                mask = _FINE_MASK[far, code, fsub[fa]]
+                ra = -1
+                for fb in range(cstart[b], cstart[b + 1]):
+                    if not (mask >> fsub[fb]) & 1:
+                        continue
+                    if ra < 0:
+                        ra = _find(parent, fa)
+                    rb = _find(parent, fb)
+                    if ra != rb and _cells_linked(sp, start, box, fa, fb, cutoff):
+                        parent[max(ra, rb)] = min(ra, rb)
+                        ra = min(ra, rb)
+                        done = whole
+                        if done:
+                            break
+                if done:
+                    break
+
+    # Labels in order of each cluster's first row.
+    lab_of_root = np.full(n_fine, -1, dtype=np.int64)
+    out = np.empty(n, dtype=np.int64)
+    n_lab = 0
+    for i in range(n):
+        r = _find(parent, cell_of[i])
+        if lab_of_root[r] < 0:
+            lab_of_root[r] = n_lab
+            n_lab += 1
+        out[i] = lab_of_root[r]
+    return out
