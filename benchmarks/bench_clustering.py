@@ -274,11 +274,18 @@ def main() -> None:
         default=["sim1-scan", "sim2-scan", "blobs", "uniform-40m", "uniform-10m"],
     )
     ap.add_argument("--quick", action="store_true", help="sizes up to 10k only")
+    ap.add_argument(
+        "--anchors",
+        nargs="*",
+        default=["scipy", "kdtree", "sklearn", "open3d"],
+        help="anchors to run (none: cluster_points alone)",
+    )
     ap.add_argument("--no-flights", action="store_true")
     ap.add_argument("--no-compile", action="store_true")
     args = ap.parse_args()
     sizes = [n for n in args.sizes if not args.quick or n <= 10_000]
     anchors, missing = _anchors()
+    anchors = {a: fn for a, fn in anchors.items() if a in args.anchors}
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     for a, why in missing.items():
         print(f"anchor {a} skipped: {why}")

@@ -7,41 +7,49 @@ chain of points joins them in which every hop has a Euclidean distance <= cutoff
 floating-point formula as ``scipy.spatial.distance.pdist``, ``sqrt((dx*dx +
 dy*dy) + dz*dz)``, so ties at exactly the cutoff are decided identically.
 
-Algorithm (one compiled path, numba, no N^2 distance matrix):
+Algorithm: one compiled path (numba), no N^2 distance matrix.
 
-1. Points are binned into cubic cells of side ``h = cutoff / sqrt(3) * (1 -
-   _CELL_SLACK)``. Every cell is a clique of the linkage graph (its diagonal is
-   below the cutoff), so cells, not points, are the nodes of a union-find.
-   Points are ordered by cell with an LSD radix sort of the integer cell keys.
-2. A point pair within the cutoff lies in cells at most two apart per axis
-   (``cutoff / h < 2``). The candidate cell pairs are enumerated by a merge join
-   over the sorted keys (13 monotone pointers, one per row (di, dj) of the
-   forward half of the 5 x 5 neighbourhood): no hashing, no per-cell search.
-   Face, edge and corner neighbours (one apart) are joined first, then cells
-   two apart, which then mostly already share a component.
-3. A candidate pair whose cells are already in one component is skipped (it
-   cannot change the components). Otherwise the pair is linked when some point
-   pair is within the cutoff: points of the first cell farther than the cutoff
-   from the second cell's bounding box are skipped, the rest tested with the
-   exact formula, stopping at the first link. The box tests use the same
-   formula on per-axis gaps; every floating-point step is monotone, so a box
-   gap above the cutoff proves every pair distance above it (exact pruning).
+1. Points are binned into fine cubic cells of side ``h = cutoff / 2 * (1 +
+   _CELL_SLACK)``. A fine cell's diagonal (0.87 cutoff) is below the cutoff, so
+   every fine cell is a clique of the linkage graph: fine cells, not points,
+   are the nodes of a union-find. Since ``cutoff / h < 2``, a pair within the
+   cutoff lies in fine cells at most two apart per axis. Coarse cells are the
+   2 x 2 x 2 blocks of fine cells (side just above the cutoff), so a linked
+   pair lies in the same or neighbouring coarse cells. Points are ordered by
+   (coarse cell, fine cell) with an LSD radix sort of integer keys.
+2. Neighbouring coarse cells are found by a merge join of the sorted coarse
+   keys with themselves shifted by the offset of each of the 5 forward rows
+   (di, dj) of the 3 x 3 x 3 neighbourhood: sequential, no hashing, branch-free
+   advance.
+3. Fine cells of one coarse cell are joined first; then, per neighbouring
+   coarse pair, fine cell pairs in reach (one apart first, then two apart)
+   whose point bounding boxes are within the cutoff. Such a pair is joined
+   when some point pair is within the cutoff (points of one cell farther than
+   the cutoff from the other's box skipped, first link ends the search). A
+   pair already in one component is skipped; so is a whole coarse pair whose
+   two coarse cells are each one component (all fine cells one root) and
+   already joined. Box gaps use the pdist formula on per-axis gaps: every
+   floating-point step is monotone, so a gap above the cutoff proves every
+   pair distance above it (exact pruning).
 
-Cost: O(N) for binning and sorting (a few radix passes), O(C) pointer steps
-for C occupied cells, and point-pair tests only between cells not yet
-connected. Dense close-range returns (hundreds of points per cell) cost about
-what sparse clouds cost per point.
+Cost: O(N) binning and radix passes, O(C) merge steps for C occupied coarse
+cells, and point-pair tests only between fine cells not yet connected. Dense
+close-range returns (hundreds of points per cell) cost about what sparse
+clouds cost per point. The worst case is two dense, unconnected surfaces a
+little farther apart than the cutoff (facing cells pass the box test and are
+decided point by point).
 
 Exactness of the binning: a computed cell boundary is off its ideal place by
 at most about ``2.2e-16 * M`` (M the largest coordinate offset from the
-cloud's minimum corner), so the clique argument holds while that is far below
-``_CELL_SLACK * cutoff``. The documented bounds guarantee it with a margin of
-6: finite coordinates must satisfy ``|x| <= COORD_MAX_M`` and ``|x| <=
-COORD_PER_CUTOFF_MAX * cutoff`` (ValueError otherwise). Where the integer key
-space of the padded grid would not fit in int64 (clouds spread over more than
-about 1.6 million cells per axis), the cell indices of each axis are first
-compressed to their ranks with gaps capped at 3 (differences below 3, the
-only ones that matter, are kept exactly), which changes no result.
+cloud's minimum corner), while the clique and reach arguments above have a
+margin of ``_CELL_SLACK`` of the cell side or more. The documented bounds keep
+the rounding more than ten times below that margin: finite coordinates must
+satisfy ``|x| <= COORD_MAX_M`` and ``|x| <= COORD_PER_CUTOFF_MAX * cutoff``
+(ValueError otherwise). Where the integer key space of the padded grid would
+not fit in int64 (clouds spread over more than about 1.6 million coarse cells
+per axis), the fine cell indices of each axis are first compressed to their
+ranks with gaps capped at 3 (differences below 3, the only ones that matter,
+are kept exactly), which changes no result.
 """
 
 from __future__ import annotations
@@ -56,13 +64,14 @@ COORD_MAX_M = 1.0e6
 it a finite row is a ValueError (it is a unit or frame error, not a return)."""
 COORD_PER_CUTOFF_MAX = 1.0e12
 """Largest accepted |coordinate| / cutoff: keeps the rounding of the cell
-binning (about 2.2e-16 of the coordinates) six times below the cell slack
-(module docstring), so that the partition stays exactly scipy's."""
+binning (about 2.2e-16 of the coordinates, 4.4e-4 cutoff at this bound) more
+than ten times below the cell slack (module docstring), so that the
+partition stays exactly scipy's."""
 
 _CELL_SLACK = 1e-2
-"""Relative shrink of the cell side below cutoff/sqrt(3): keeps every in-cell
-distance below the cutoff despite rounding in the binning (bound in the module
-docstring); 1 % more cells per axis costs nothing measurable."""
+"""Relative growth of the fine cell side above cutoff/2: keeps every linked
+pair within two fine cells per axis despite rounding in the binning (bound in
+the module docstring); 1 % larger cells cost nothing measurable."""
 _KEY_SPACE_MAX = float(2**62)
 """Largest padded key space (cells) kept as plain int64 keys before the
 per-axis cell indices are rank-compressed."""
@@ -214,16 +223,23 @@ def _compress_axis(idx: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _cells_linked(sp: np.ndarray, start: np.ndarray, box: np.ndarray, a: int, b: int, cutoff):
-    """Is some point pair of fine cells a and b within the cutoff (pdist formula)?
+def _boxes_near(box: np.ndarray, a: int, b: int, cutoff: float) -> bool:
+    """Are the point bounding boxes of fine cells a and b within the cutoff?
 
-    Box gaps use the same formula on per-axis gaps: rounding is monotone, so a
-    gap above the cutoff proves every pair distance above it."""
+    The pdist formula on per-axis gaps: rounding is monotone, so a box gap
+    above the cutoff proves every point pair distance above it (exact)."""
     gx = max(box[b, 0] - box[a, 3], box[a, 0] - box[b, 3], 0.0)
     gy = max(box[b, 1] - box[a, 4], box[a, 1] - box[b, 4], 0.0)
     gz = max(box[b, 2] - box[a, 5], box[a, 2] - box[b, 5], 0.0)
-    if math.sqrt(gx * gx + gy * gy + gz * gz) > cutoff:
-        return False
+    return math.sqrt(gx * gx + gy * gy + gz * gz) <= cutoff
+
+
+@njit(cache=True)
+def _cells_linked(sp: np.ndarray, start: np.ndarray, box: np.ndarray, a: int, b: int, cutoff):
+    """Is some point pair of fine cells a and b within the cutoff (pdist formula)?
+
+    Points of a farther than the cutoff from b's box are skipped (exact, as in
+    :func:`_boxes_near`); the first pair found ends the search."""
     for i in range(start[a], start[a + 1]):
         x, y, z = sp[i, 0], sp[i, 1], sp[i, 2]
         gx = max(box[b, 0] - x, x - box[b, 3], 0.0)
@@ -368,6 +384,8 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
         for fa in range(cstart[c], cstart[c + 1]):
             ra = _find(parent, fa)
             for fb in range(fa + 1, cstart[c + 1]):
+                if not _boxes_near(box, fa, fb, cutoff):
+                    continue
                 rb = _find(parent, fb)
                 if ra != rb and _cells_linked(sp, start, box, fa, fb, cutoff):
                     parent[max(ra, rb)] = min(ra, rb)
@@ -376,39 +394,50 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
     # one of them): a pair of unified coarse cells in one component is
     # skipped whole, and one link joins it whole.
     uni = np.empty(n_coarse, dtype=np.int64)
-    for far in range(2):
-        for c in range(n_coarse):
-            f0 = cstart[c]
-            r0 = _find(parent, f0)
-            uni[c] = f0
-            for f in range(f0 + 1, cstart[c + 1]):
-                if _find(parent, f) != r0:
-                    uni[c] = -1
-                    break
-        for t in range(n_pairs):
-            a = pair_a[t]
-            b = pair_b[t]
-            whole = uni[a] >= 0 and uni[b] >= 0
-            if whole and _find(parent, uni[a]) == _find(parent, uni[b]):
-                continue
-            code = pair_d[t]
-            done = False
-            for fa in range(cstart[a], cstart[a + 1]):
-                mask = _FINE_MASK[far, code, fsub[fa]]
-                ra = -1
-                for fb in range(cstart[b], cstart[b + 1]):
-                    if not (mask >> fsub[fb]) & 1:
-                        continue
-                    if ra < 0:
-                        ra = _find(parent, fa)
-                    rb = _find(parent, fb)
-                    if ra != rb and _cells_linked(sp, start, box, fa, fb, cutoff):
-                        parent[max(ra, rb)] = min(ra, rb)
-                        ra = min(ra, rb)
-                        done = whole
-                        if done:
-                            break
-                if done:
+    for c in range(n_coarse):
+        f0 = cstart[c]
+        r0 = _find(parent, f0)
+        uni[c] = f0
+        for f in range(f0 + 1, cstart[c + 1]):
+            if _find(parent, f) != r0:
+                uni[c] = -1
+                break
+    cand_a = np.empty(128, dtype=np.int64)
+    cand_b = np.empty(128, dtype=np.int64)
+    for t in range(n_pairs):
+        a = pair_a[t]
+        b = pair_b[t]
+        whole = uni[a] >= 0 and uni[b] >= 0
+        if whole and _find(parent, uni[a]) == _find(parent, uni[b]):
+            continue
+        # Fine cell pairs in reach and with boxes within the cutoff, kept
+        # branch-free (in sparse clouds both outcomes are coin flips, and a
+        # mispredicted branch costs more than the test): those one apart
+        # (from 0), then those two apart (from 64), then joined in that order.
+        code = pair_d[t]
+        m_near = 0
+        m_far = 64
+        for fa in range(cstart[a], cstart[a + 1]):
+            near_mask = _FINE_MASK[0, code, fsub[fa]]
+            far_mask = _FINE_MASK[1, code, fsub[fa]]
+            for fb in range(cstart[b], cstart[b + 1]):
+                close = _boxes_near(box, fa, fb, cutoff)
+                bit = fsub[fb]
+                cand_a[m_near] = fa
+                cand_b[m_near] = fb
+                m_near += ((near_mask >> bit) & 1) * close
+                cand_a[m_far] = fa
+                cand_b[m_far] = fb
+                m_far += ((far_mask >> bit) & 1) * close
+        for j in range(m_near + m_far - 64):
+            k = j if j < m_near else j - m_near + 64
+            fa = cand_a[k]
+            fb = cand_b[k]
+            ra = _find(parent, fa)
+            rb = _find(parent, fb)
+            if ra != rb and _cells_linked(sp, start, box, fa, fb, cutoff):
+                parent[max(ra, rb)] = min(ra, rb)
+                if whole:
                     break
 
     # Labels in order of each cluster's first row.
