@@ -75,6 +75,10 @@ the module docstring); 1 % larger cells cost nothing measurable."""
 _KEY_SPACE_MAX = float(2**62)
 """Largest padded key space (cells) kept as plain int64 keys before the
 per-axis cell indices are rank-compressed."""
+_DEFER_PAIRS = 64
+"""Point pairs (n_a * n_b) of two fine cells two apart above which their test
+waits until all other candidate pairs are done: by then dense surfaces are
+mostly one component and the test is skipped."""
 _RADIX_BITS = 12
 """Widest digit of the LSD radix sort (4096 buckets: fits in L1 cache)."""
 
@@ -159,8 +163,23 @@ def cluster_points(points: np.ndarray, cutoff: float = 0.4) -> np.ndarray:
             f"points: |coordinate| {biggest!r} m exceeds COORD_PER_CUTOFF_MAX = "
             f"{COORD_PER_CUTOFF_MAX:g} times the cutoff {cutoff:g} m (exact binning bound)"
         )
-    labels[finite] = _single_linkage(p, cutoff)
+    if p.shape[0] >= 2**31:  # cell and pair indices are int32 in places
+        raise ValueError(f"points: at most 2**31 - 1 finite rows, got {p.shape[0]}")
+    labels[finite] = _single_linkage(p, cutoff, _squared_limit(cutoff))
     return labels
+
+
+def _squared_limit(cutoff: float) -> float:
+    """Largest double s with sqrt(s) <= cutoff (IEEE sqrt, correctly rounded).
+
+    sqrt is monotone, so ``s <= _squared_limit(c)`` holds exactly when
+    ``sqrt(s) <= c``: pdist's test without a square root per pair."""
+    s = cutoff * cutoff
+    while math.sqrt(s) > cutoff:
+        s = math.nextafter(s, 0.0)
+    while math.sqrt(math.nextafter(s, math.inf)) <= cutoff:
+        s = math.nextafter(s, math.inf)
+    return s
 
 
 @njit(cache=True, inline="always")
@@ -207,6 +226,13 @@ def _radix_order(key: np.ndarray, n_keys: int):
 
 
 @njit(cache=True)
+def _cell_key(ci: int, cj: int, ck: int, s0: int, s1: int) -> int:
+    """Sort key of fine cell (ci, cj, ck): padded coarse cell key * 8 + sub-cell."""
+    coarse = ((ci >> 1) + 1) * s0 + ((cj >> 1) + 1) * s1 + (ck >> 1) + 1
+    return coarse * 8 + ((ci & 1) << 2) + ((cj & 1) << 1) + (ck & 1)
+
+
+@njit(cache=True)
 def _compress_axis(idx: np.ndarray) -> int:
     """Replace cell indices by ranks with gaps capped at 3, in place; returns the
     largest new index. Differences below 3 are kept, larger ones stay >= 3."""
@@ -223,19 +249,20 @@ def _compress_axis(idx: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _boxes_near(box: np.ndarray, a: int, b: int, cutoff: float) -> bool:
+def _boxes_near(box: np.ndarray, a: int, b: int, lim2: float) -> bool:
     """Are the point bounding boxes of fine cells a and b within the cutoff?
 
     The pdist formula on per-axis gaps: rounding is monotone, so a box gap
-    above the cutoff proves every point pair distance above it (exact)."""
+    above the cutoff proves every point pair distance above it (exact).
+    ``lim2`` is :func:`_squared_limit` of the cutoff."""
     gx = max(box[b, 0] - box[a, 3], box[a, 0] - box[b, 3], 0.0)
     gy = max(box[b, 1] - box[a, 4], box[a, 1] - box[b, 4], 0.0)
     gz = max(box[b, 2] - box[a, 5], box[a, 2] - box[b, 5], 0.0)
-    return math.sqrt(gx * gx + gy * gy + gz * gz) <= cutoff
+    return gx * gx + gy * gy + gz * gz <= lim2
 
 
 @njit(cache=True)
-def _cells_linked(sp: np.ndarray, start: np.ndarray, box: np.ndarray, a: int, b: int, cutoff):
+def _cells_linked(sp: np.ndarray, start: np.ndarray, box: np.ndarray, a: int, b: int, lim2):
     """Is some point pair of fine cells a and b within the cutoff (pdist formula)?
 
     Points of a farther than the cutoff from b's box are skipped (exact, as in
@@ -245,21 +272,23 @@ def _cells_linked(sp: np.ndarray, start: np.ndarray, box: np.ndarray, a: int, b:
         gx = max(box[b, 0] - x, x - box[b, 3], 0.0)
         gy = max(box[b, 1] - y, y - box[b, 4], 0.0)
         gz = max(box[b, 2] - z, z - box[b, 5], 0.0)
-        if math.sqrt(gx * gx + gy * gy + gz * gz) > cutoff:
+        if gx * gx + gy * gy + gz * gz > lim2:
             continue
         for j in range(start[b], start[b + 1]):
             dx = x - sp[j, 0]
             dy = y - sp[j, 1]
             dz = z - sp[j, 2]
-            # Summation order of scipy's pdist kernel: ((dx^2 + dy^2) + dz^2).
-            if math.sqrt(dx * dx + dy * dy + dz * dz) <= cutoff:
+            # Summation order of scipy's pdist kernel: ((dx^2 + dy^2) + dz^2);
+            # <= lim2 is exactly sqrt(...) <= cutoff.
+            if dx * dx + dy * dy + dz * dz <= lim2:
                 return True
     return False
 
 
 @njit(cache=True)
-def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
-    """Labels (0..K-1, in order of first row) of a finite (N, 3) cloud."""
+def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
+    """Labels (0..K-1, in order of first row) of a finite (N, 3) cloud;
+    ``lim2`` is :func:`_squared_limit` of the cutoff."""
     n = p.shape[0]
     side = 0.5 * cutoff * (1.0 + _CELL_SLACK)
     lo = np.empty(3)
@@ -270,31 +299,38 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
 
     # 1. Fine cell indices per axis; coarse cells are 2 x 2 x 2 fine cells,
     # padded by one coarse cell so that no neighbour offset wraps.
-    idx = np.empty((3, n), dtype=np.int64)
-    for i in range(n):
-        for ax in range(3):
-            idx[ax, i] = int(math.floor((p[i, ax] - lo[ax]) / side))
     top = np.empty(3, dtype=np.int64)
     space = 8.0
     for ax in range(3):
         top[ax] = int(math.floor((hi[ax] - lo[ax]) / side))
         space *= top[ax] // 2 + 3.0
-    if space > _KEY_SPACE_MAX:
+    key = np.empty(n, dtype=np.int64)
+    if space <= _KEY_SPACE_MAX:
+        s1 = top[2] // 2 + 3
+        s0 = (top[1] // 2 + 3) * s1
+        for i in range(n):
+            key[i] = _cell_key(
+                int(math.floor((p[i, 0] - lo[0]) / side)),
+                int(math.floor((p[i, 1] - lo[1]) / side)),
+                int(math.floor((p[i, 2] - lo[2]) / side)),
+                s0,
+                s1,
+            )
+    else:
+        idx = np.empty((3, n), dtype=np.int64)
+        for i in range(n):
+            for ax in range(3):
+                idx[ax, i] = int(math.floor((p[i, ax] - lo[ax]) / side))
         space = 8.0
         for ax in range(3):
             top[ax] = _compress_axis(idx[ax])
             space *= top[ax] // 2 + 3.0
         if space > _KEY_SPACE_MAX:
             raise ValueError("points: cloud too large and too spread for the cell grid")
-    s1 = top[2] // 2 + 3
-    s0 = (top[1] // 2 + 3) * s1
-    key = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        ci = idx[0, i]
-        cj = idx[1, i]
-        ck = idx[2, i]
-        coarse = ((ci >> 1) + 1) * s0 + ((cj >> 1) + 1) * s1 + (ck >> 1) + 1
-        key[i] = coarse * 8 + ((ci & 1) << 2) + ((cj & 1) << 1) + (ck & 1)
+        s1 = top[2] // 2 + 3
+        s0 = (top[1] // 2 + 3) * s1
+        for i in range(n):
+            key[i] = _cell_key(idx[0, i], idx[1, i], idx[2, i], s0, s1)
     # Exact key-space size (the float product above only guards overflow).
     order, skey = _radix_order(key, 8 * (top[0] // 2 + 3) * s0)
 
@@ -343,9 +379,9 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
     # branch-free and candidates are written unconditionally (counted only
     # when in the window): the sparse case is bound by this loop.
     # At most 13 forward neighbours per coarse cell (untouched capacity is free).
-    pair_a = np.empty(13 * n_coarse, dtype=np.int64)
-    pair_b = np.empty(13 * n_coarse, dtype=np.int64)
-    pair_d = np.empty(13 * n_coarse, dtype=np.int64)
+    pair_a = np.empty(13 * n_coarse, dtype=np.int32)
+    pair_b = np.empty(13 * n_coarse, dtype=np.int32)
+    pair_d = np.empty(13 * n_coarse, dtype=np.int8)
     n_pairs = 0
     win_a = np.empty(n_coarse + 1, dtype=np.int64)
     win_q = np.empty(n_coarse + 1, dtype=np.int64)
@@ -384,10 +420,10 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
         for fa in range(cstart[c], cstart[c + 1]):
             ra = _find(parent, fa)
             for fb in range(fa + 1, cstart[c + 1]):
-                if not _boxes_near(box, fa, fb, cutoff):
+                if not _boxes_near(box, fa, fb, lim2):
                     continue
                 rb = _find(parent, fb)
-                if ra != rb and _cells_linked(sp, start, box, fa, fb, cutoff):
+                if ra != rb and _cells_linked(sp, start, box, fa, fb, lim2):
                     parent[max(ra, rb)] = min(ra, rb)
                     ra = min(ra, rb)
     # A coarse cell all of whose fine cells share a root is "unified" (uni =
@@ -404,16 +440,21 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
                 break
     cand_a = np.empty(128, dtype=np.int64)
     cand_b = np.empty(128, dtype=np.int64)
+    def_a = np.empty(16, dtype=np.int64)  # grows by doubling (tests reach it)
+    def_b = np.empty(16, dtype=np.int64)
+    n_def = 0
     for t in range(n_pairs):
         a = pair_a[t]
         b = pair_b[t]
         whole = uni[a] >= 0 and uni[b] >= 0
-        if whole and _find(parent, uni[a]) == _find(parent, uni[b]):
+        several = (cstart[a + 1] - cstart[a]) * (cstart[b + 1] - cstart[b]) > 1
+        if several and whole and _find(parent, uni[a]) == _find(parent, uni[b]):
             continue
         # Fine cell pairs in reach and with boxes within the cutoff, kept
         # branch-free (in sparse clouds both outcomes are coin flips, and a
         # mispredicted branch costs more than the test): those one apart
         # (from 0), then those two apart (from 64), then joined in that order.
+        # A pair of single fine cells costs no find unless its boxes are near.
         code = pair_d[t]
         m_near = 0
         m_far = 64
@@ -421,7 +462,7 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
             near_mask = _FINE_MASK[0, code, fsub[fa]]
             far_mask = _FINE_MASK[1, code, fsub[fa]]
             for fb in range(cstart[b], cstart[b + 1]):
-                close = _boxes_near(box, fa, fb, cutoff)
+                close = _boxes_near(box, fa, fb, lim2)
                 bit = fsub[fb]
                 cand_a[m_near] = fa
                 cand_b[m_near] = fb
@@ -435,10 +476,25 @@ def _single_linkage(p: np.ndarray, cutoff: float) -> np.ndarray:
             fb = cand_b[k]
             ra = _find(parent, fa)
             rb = _find(parent, fb)
-            if ra != rb and _cells_linked(sp, start, box, fa, fb, cutoff):
+            if ra == rb:
+                continue
+            if k >= 64 and (start[fa + 1] - start[fa]) * (start[fb + 1] - start[fb]) > _DEFER_PAIRS:
+                # Dense cells two apart: test after every cheaper link is in.
+                if n_def == def_a.size:
+                    def_a = np.concatenate((def_a, def_a))
+                    def_b = np.concatenate((def_b, def_b))
+                def_a[n_def] = fa
+                def_b[n_def] = fb
+                n_def += 1
+            elif _cells_linked(sp, start, box, fa, fb, lim2):
                 parent[max(ra, rb)] = min(ra, rb)
                 if whole:
                     break
+    for t in range(n_def):
+        ra = _find(parent, def_a[t])
+        rb = _find(parent, def_b[t])
+        if ra != rb and _cells_linked(sp, start, box, def_a[t], def_b[t], lim2):
+            parent[max(ra, rb)] = min(ra, rb)
 
     # Labels in order of each cluster's first row.
     lab_of_root = np.full(n_fine, -1, dtype=np.int64)
