@@ -350,3 +350,12 @@ def test_close_range_lidar_scan_matches_scipy():
     labels = cluster_points(pts, CUT)
     assert same_partition(labels, scipy_labels(pts, CUT))
     assert labels.max() == 0
+
+
+def test_squared_limit_is_the_exact_sqrt_threshold():
+    """s <= _squared_limit(c) exactly when sqrt(s) <= c: the largest such s."""
+    rng = np.random.default_rng(4)
+    cuts = [0.4, 1e-6, 1e-300, 1e200, 5e-324, *np.exp(rng.uniform(-30.0, 30.0, 500))]
+    for c in cuts:
+        s = clustering._squared_limit(float(c))
+        assert np.sqrt(s) <= c < np.sqrt(np.nextafter(s, np.inf))
