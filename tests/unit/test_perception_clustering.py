@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from _synthetic_clouds import scan_spheres
@@ -358,4 +360,4 @@ def test_squared_limit_is_the_exact_sqrt_threshold():
     cuts = [0.4, 1e-6, 1e-300, 1e200, 5e-324, *np.exp(rng.uniform(-30.0, 30.0, 500))]
     for c in cuts:
         s = clustering._squared_limit(float(c))
-        assert np.sqrt(s) <= c < np.sqrt(np.nextafter(s, np.inf))
+        assert math.sqrt(s) <= c < math.sqrt(math.nextafter(s, math.inf))
