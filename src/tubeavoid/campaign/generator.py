@@ -107,7 +107,11 @@ _MAX_TURN_COS = math.cos(math.radians(45.0))
 _MULTI_SPREAD_S = 1.5
 _MULTI_SPREAD_PER_OBSTACLE_S = 0.5
 _ATTEMPTS_PER_OBSTACLE = 300
-_RESTARTS = 20
+_RESTARTS = 200
+# Whole redraws of an encounter (goal distance and plan) before giving up. 20
+# was enough for the first vehicle; with the faster calibrated one a dense
+# multi-threat draw of seed 2026 (encounter 413) needed more. Encounters that
+# succeed within fewer restarts are unchanged by this bound.
 _GAP_WINDOW_S = 1.0
 
 
