@@ -152,6 +152,24 @@ def render_markdown(report: ReproductionReport, scenarios: dict[str, Scenario],
                        f"{fmt_vec(a['paper_point'])} | {ours} | {dist} | "
                        f"{_md_escape(a['explanation'])} |")
         out.append("")
+    cone = runs.get("sim1_cone")
+    if cone is not None and not cone.collided and cone.dec_avoid.any():
+        from tubeavoid.reproduce.reach import closest_reachable_separation
+
+        t0 = float(cone.dec_t[int(np.argmax(cone.dec_avoid))])
+        t_min = float(cone.t[int(np.argmin(cone.separation.min(axis=1)))])
+        by_paper, _ = closest_reachable_separation(cone, t0, 5.37)
+        later, t_later = closest_reachable_separation(cone, t0, t0 + 2.0)
+        out += ["## Could our vehicle collide where the paper's baseline does? (Simulation I)", "",
+                f"The paper's baseline collides at 5.37 s; ours does not (least separation "
+                f"{cone.separation.min():.2f} m at {t_min:.2f} s). "
+                f"From our vehicle's state at its first avoidance decision ({t0:.2f} s), a point "
+                f"mass flying every constant acceleration direction at the tilt-limited "
+                f"g tan(20 deg) with its speed held to the cruise speed (4000 directions, "
+                f"`tubeavoid.reproduce.reach`; lags left out, so a lower bound) gets no closer "
+                f"than {by_paper:.2f} m to the surface by 5.37 s, against the "
+                f"{cone.body_radius_m:g} m body radius: a collision at the paper's time is out "
+                f"of reach. By {t_later:.2f} s it could reach {later:.2f} m.", ""]
     if report.sources:
         out += ["## Simulation II: which tube the aiming point comes from (Fig. 21)", "",
                 "| window | paper | ours (decisions per source) | agreement |", "|---|---|---|---|"]

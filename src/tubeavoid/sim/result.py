@@ -269,16 +269,43 @@ class RunResult:
         }
 
     def avoidance_summary(self) -> dict[str, Any]:
-        """Guidance statistics: decisions, avoiding decisions, first/last avoid times."""
+        """Guidance statistics: decisions, avoiding decisions, first/last avoid
+        times, and the first avoidance decision's aiming point (NED, m) and the
+        index of the obstacle that triggered it (the true obstacle of its
+        source track, else of its first threatening track; None if unknown)."""
         avoid = self.dec_avoid.astype(bool)
         times = self.dec_t[avoid]
+        first_aim, first_obstacle = None, None
+        if times.size:
+            g = int(np.argmax(avoid))
+            aim = self.dec_aiming[g]
+            if np.all(np.isfinite(aim)):
+                first_aim = [_r(float(c), 4) for c in aim]
+            tid = int(self.dec_source_track[g])
+            if tid < 0:
+                threats = self.dec_threat_ids[g]
+                tid = int(threats[0]) if threats.size and threats[0] >= 0 else -1
+            first_obstacle = self._truth_of_track(tid, float(self.dec_t[g]))
         return {
             "decisions": int(self.dec_t.size),
             "avoid_decisions": int(avoid.sum()),
             "first_avoid_s": _r(float(times[0])) if times.size else None,
             "last_avoid_s": _r(float(times[-1])) if times.size else None,
             "fallbacks": int(np.sum(self.dec_fallback != "")),
+            "first_aiming_point": first_aim,
+            "first_avoid_obstacle": first_obstacle,
         }
+
+    def _truth_of_track(self, track_id: int, time_s: float) -> int | None:
+        """True obstacle index of track ``track_id`` at its last step up to ``time_s``."""
+        if track_id < 0 or self.track_id.size == 0:
+            return None
+        step_ok = self.step_t[self.track_step] <= time_s + 1e-9
+        rows = np.flatnonzero((self.track_id == track_id) & step_ok)
+        if rows.size == 0:
+            return None
+        truth = int(self.track_truth_index[rows[-1]])
+        return truth if truth >= 0 else None
 
 
 def _rmse(err: np.ndarray) -> float:
