@@ -136,6 +136,14 @@ def test_summary_figures_on_a_hand_made_campaign():
     p = s["paired"]["tube_vs_none"]
     assert (p["only_tube_collided"], p["only_none_collided"], p["both_collided"],
             p["neither_collided"]) == (1, 2, 0, 1)
+    # the encounters that only one fails are named, and counted against the margin too
+    assert len(p["only_tube_collided_ids"]) == 1 and len(p["only_none_collided_ids"]) == 2
+    below = {a: {r["encounter_id"] for r in _campaign_rows() if r["algorithm"] == a
+                 and (r["min_separation_m"] is None or r["min_separation_m"] < 2.0)}
+             for a in ("tube", "none")}  # fmt: skip
+    assert p["only_tube_below_margin"] == len(below["tube"] - below["none"])
+    assert p["only_none_below_margin"] == len(below["none"] - below["tube"])
+    assert p["both_below_margin"] == len(below["tube"] & below["none"])
 
 
 def test_nuisance_falls_back_to_design_without_none_runs():

@@ -131,11 +131,19 @@ def render_report(config: CampaignConfig, summary: dict[str, Any],
     ]
     for label, fn in table:
         lines.append(f"| {label} | " + " | ".join(fn(summary[a]) for a in algs) + " |")
-    lines += ["", "### Collision rate by encounter class", "",
-              "| class | " + " | ".join(algs) + " |", "|---|" + "---|" * len(algs)]
     classes = []
     for a in algs:
         classes += [k for k in summary[a]["by_class"] if k not in classes]
+    lines += ["", "### Separation below the safety margin by encounter class", "",
+              "| class | " + " | ".join(algs) + " |", "|---|" + "---|" * len(algs)]
+    for cls in classes:
+        cells = []
+        for a in algs:
+            s = summary[a]["by_class"].get(cls)
+            cells.append(f"{_ci(s, 'margin_violation_rate')} (n={s['n']})" if s else "–")
+        lines.append(f"| {cls} | " + " | ".join(cells) + " |")
+    lines += ["", "### Collision rate by encounter class", "",
+              "| class | " + " | ".join(algs) + " |", "|---|" + "---|" * len(algs)]
     for cls in classes:
         cells = []
         for a in algs:
@@ -158,14 +166,32 @@ def render_report(config: CampaignConfig, summary: dict[str, Any],
         "",
     ]
     if summary["paired"]:
-        lines += ["### Paired outcomes (same encounters)", ""]
+        lines += ["### Paired outcomes (same encounters)", "",
+                  "Per pair: the encounters that only one of the two fails, by collision "
+                  "and by separation below the safety margin.", "",
+                  "| pair | only A collided | only B collided | both | only A below margin "
+                  "| only B below margin | both below margin | n |",
+                  "|---|---|---|---|---|---|---|---|"]
         for pair, p in summary["paired"].items():
             a, b = pair.split("_vs_")
             lines.append(
-                f"- {a} vs {b}: only {a} collided {p[f'only_{a}_collided']}, only {b} "
-                f"collided {p[f'only_{b}_collided']}, both {p['both_collided']}, neither "
-                f"{p['neither_collided']} (n={p['n']})"
+                f"| {a} (A) vs {b} (B) | {p[f'only_{a}_collided']} | "
+                f"{p[f'only_{b}_collided']} | {p['both_collided']} | "
+                f"{p.get(f'only_{a}_below_margin', '–')} | "
+                f"{p.get(f'only_{b}_below_margin', '–')} | {p.get('both_below_margin', '–')} "
+                f"| {p['n']} |"
             )
+        lines.append("")
+        for pair, p in summary["paired"].items():
+            a, b = pair.split("_vs_")
+            if "none" in (a, b):
+                continue
+            for x in (a, b):
+                ids = p.get(f"only_{x}_collided_ids", [])
+                if ids:
+                    more = f" and {len(ids) - 20} more" if len(ids) > 20 else ""
+                    lines.append(f"- only {x} collided ({a} vs {b}): "
+                                 + ", ".join(ids[:20]) + more)
         lines.append("")
     gc = summary["generator_check"]
     if gc["collision_courses_flown_by_none"]:

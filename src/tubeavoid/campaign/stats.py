@@ -214,7 +214,7 @@ def summarize(
         }
         out[alg] = s
     out["generator_check"] = _generator_check(rows)
-    out["paired"] = _paired(rows, algorithms)
+    out["paired"] = _paired(rows, algorithms, margin)
     out["definitions"] = {
         "safety_margin_m": margin,
         "collision": "separation (vehicle centre to obstacle surface) below the body radius",
@@ -244,12 +244,21 @@ def _generator_check(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _paired(rows: Sequence[dict[str, Any]], algorithms: Sequence[str]) -> dict[str, Any]:
-    """Per pair of algorithms, encounters where only one, both or neither collided."""
+def _paired(
+    rows: Sequence[dict[str, Any]], algorithms: Sequence[str], margin: float | None = None
+) -> dict[str, Any]:
+    """Per pair of algorithms on the same encounters: where only one, both or
+    neither collided, and the encounters that only one of them fails (a
+    collision, or a separation below the safety margin), named."""
+    margin = _margin(margin)
     collided: dict[str, dict[str, bool]] = {}
+    below: dict[str, dict[str, bool]] = {}
     for r in rows:
         if r["algorithm"] in algorithms and r["outcome"] != "error":
-            collided.setdefault(r["algorithm"], {})[r["encounter_id"]] = r["outcome"] == "collision"
+            a, e = r["algorithm"], r["encounter_id"]
+            collided.setdefault(a, {})[e] = r["outcome"] == "collision"
+            sep = r["min_separation_m"]
+            below.setdefault(a, {})[e] = sep is None or sep < margin
     out = {}
     algs = [a for a in algorithms if a in collided]
     for i, a in enumerate(algs):
@@ -257,11 +266,19 @@ def _paired(rows: Sequence[dict[str, Any]], algorithms: Sequence[str]) -> dict[s
             common = sorted(set(collided[a]) & set(collided[b]))
             ca = np.array([collided[a][e] for e in common], dtype=bool)
             cb = np.array([collided[b][e] for e in common], dtype=bool)
+            ma = np.array([below[a][e] for e in common], dtype=bool)
+            mb = np.array([below[b][e] for e in common], dtype=bool)
+            ids = np.array(common, dtype=object)
             out[f"{a}_vs_{b}"] = {
                 "n": len(common),
                 f"only_{a}_collided": int(np.sum(ca & ~cb)),
                 f"only_{b}_collided": int(np.sum(~ca & cb)),
                 "both_collided": int(np.sum(ca & cb)),
                 "neither_collided": int(np.sum(~ca & ~cb)),
+                f"only_{a}_collided_ids": [str(x) for x in ids[ca & ~cb]],
+                f"only_{b}_collided_ids": [str(x) for x in ids[~ca & cb]],
+                f"only_{a}_below_margin": int(np.sum(ma & ~mb)),
+                f"only_{b}_below_margin": int(np.sum(~ma & mb)),
+                "both_below_margin": int(np.sum(ma & mb)),
             }
     return out
