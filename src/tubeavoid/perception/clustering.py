@@ -28,16 +28,19 @@ Algorithm: one compiled path (numba), no N^2 distance matrix.
    the cutoff from the other's box skipped, first link ends the search). A
    pair already in one component is skipped; so is a whole coarse pair whose
    two coarse cells are each one component (all fine cells one root) and
-   already joined. Box gaps use the pdist formula on per-axis gaps: every
-   floating-point step is monotone, so a gap above the cutoff proves every
-   pair distance above it (exact pruning).
+   already joined. Tests of dense fine cells two apart wait until all other
+   candidates are done (by then they mostly share a component). Box gaps use
+   the pdist formula on per-axis gaps: every floating-point step is monotone,
+   so a gap above the cutoff proves every pair distance above it (exact
+   pruning); comparisons use the largest double whose square root is <= the
+   cutoff, which is exactly pdist's ``sqrt(...) <= cutoff``.
 
 Cost: O(N) binning and radix passes, O(C) merge steps for C occupied coarse
 cells, and point-pair tests only between fine cells not yet connected. Dense
-close-range returns (hundreds of points per cell) cost about what sparse
-clouds cost per point. The worst case is two dense, unconnected surfaces a
-little farther apart than the cutoff (facing cells pass the box test and are
-decided point by point).
+close-range returns (hundreds of points per cell) cost less per point than
+sparse clouds. The worst case is two dense, unconnected surfaces a little
+farther apart than the cutoff (facing cells pass the box test and are decided
+point by point).
 
 Exactness of the binning: a computed cell boundary is off its ideal place by
 at most about ``2.2e-16 * M`` (M the largest coordinate offset from the
