@@ -68,6 +68,16 @@ class _AlgorithmsOption(click.Option):
 
 
 # ------------------------------------------------------------ option parsing
+def _scenario_key(group: str, name: str) -> str:
+    """The scenario key a swept field sets (``sensor.dropout_prob`` for the
+    campaign's ``point_dropout_prob``), or ``group.name`` for generator fields."""
+    from tubeavoid.campaign.config import FAULT_SCENARIO_KEYS
+
+    if group == "faults":
+        return FAULT_SCENARIO_KEYS.get(name, f"{group}.{name}")
+    return f"{group}.{name}"
+
+
 def _algorithms(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in value.split(",") if v.strip())
     known = algorithm_names()
@@ -413,7 +423,7 @@ def sweep(**kw: Any) -> None:
             })
     doc = {
         "fault": fault,
-        "parameter": f"{group}.{name}",
+        "parameter": _scenario_key(group, name),
         "unit": unit,
         "levels": [int(v) if fault == "clutter" else v for v in levels],
         "algorithms": list(base.algorithms),

@@ -196,3 +196,24 @@ def test_cli_class_names_are_the_generators():
     from tubeavoid.cli_campaign import CLASS_NAMES
 
     assert CLASS_NAMES == CLASSES
+
+
+def test_fault_names_are_the_scenario_keys_they_set():
+    """One name for one thing: reports and sweeps name the scenario key."""
+    import dataclasses as _dc
+
+    from tubeavoid.campaign.config import FAULT_SCENARIO_KEYS, FaultConfig
+    from tubeavoid.cli_campaign import _scenario_key
+    from tubeavoid.scenario import PARAM_TABLES
+
+    fields = {f.name for f in _dc.fields(FaultConfig)}
+    assert set(FAULT_SCENARIO_KEYS) <= fields
+    for key in FAULT_SCENARIO_KEYS.values():
+        table, name = key.split(".")
+        assert name in {f.name for f in _dc.fields(PARAM_TABLES[table])}, key
+    assert _scenario_key("faults", "point_dropout_prob") == "sensor.dropout_prob"
+    assert _scenario_key("faults", "range_noise_std_m") == "sensor.range_noise_std_m"
+    assert _scenario_key("generator", "maneuvering_fraction") == "generator.maneuvering_fraction"
+    # a configured fault lands on that key of the encounters' parameters
+    p = FaultConfig(point_dropout_prob=0.3, range_noise_std_m=0.1).encounter_params()
+    assert p.sensor.dropout_prob == 0.3 and p.sensor.range_noise_std_m == 0.1

@@ -210,6 +210,16 @@ _FAULT_PARAM_FIELDS = {
 }
 """FaultConfig field -> the parameter it sets (whose bounds apply)."""
 
+FAULT_SCENARIO_KEYS = {
+    "range_noise_std_m": "sensor.range_noise_std_m",
+    "point_dropout_prob": "sensor.dropout_prob",
+    "scan_dropout_prob": "faults.scan_dropout_prob",
+    "latency_s": "faults.latency_s",
+    "clutter_points": "faults.clutter_points",
+}
+"""FaultConfig field -> the scenario key it sets (one name for one thing:
+reports and sweeps name the key a scenario file uses)."""
+
 
 @dataclass(frozen=True)
 class FaultConfig:

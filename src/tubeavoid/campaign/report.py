@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tubeavoid.campaign.config import REFERENCE, CampaignConfig
+from tubeavoid.campaign.config import FAULT_SCENARIO_KEYS, REFERENCE, CampaignConfig
 from tubeavoid.campaign.folder import manifest
 from tubeavoid.campaign.stats import summarize
 
@@ -103,7 +103,8 @@ def render_report(config: CampaignConfig, summary: dict[str, Any],
         f"{_incomplete(c)}.",
         f"Encounter classes: {', '.join(g['classes'])}; clear near-miss fraction "
         f"{g['clear_fraction']}; maneuvering fraction {g['maneuvering_fraction']}.",
-        "Faults: " + ", ".join(f"{k} = {v}" for k, v in f.items()) + ".",
+        "Faults (scenario keys): "
+        + ", ".join(f"{FAULT_SCENARIO_KEYS.get(k, k)} = {v}" for k, v in f.items()) + ".",
         "",
         "Every encounter is a scenario file in `encounters/`; rerun one alone with",
         "`tubeavoid run encounters/enc-00000.toml --algorithm tube --seed SEED`",
