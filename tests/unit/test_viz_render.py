@@ -71,3 +71,11 @@ def test_animation_frames(run, tmp_path):
     p = animate_run(run, tmp_path / "a.gif", "short", step_s=1.0, fps=4)
     with Image.open(p) as im:
         assert im.n_frames == ticks.size
+
+
+def test_every_registered_algorithm_has_its_own_campaign_colour():
+    from tubeavoid.guidance.registry import ALGORITHMS
+    from tubeavoid.viz.campaign_plots import COLORS
+
+    assert set(ALGORITHMS) <= set(COLORS)
+    assert len({COLORS[a] for a in ALGORITHMS}) == len(ALGORITHMS)

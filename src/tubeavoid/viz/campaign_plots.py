@@ -12,7 +12,11 @@ from typing import Any
 
 import numpy as np
 
-COLORS = {"tube": "tab:blue", "cone": "tab:orange", "none": "tab:gray"}
+COLORS = {
+    "tube": "tab:blue", "tube-safe": "tab:green", "cone": "tab:orange", "vo": "tab:purple",
+    "orca": "tab:brown", "none": "tab:gray",
+}
+"""One colour per registered algorithm, the same in every campaign figure."""
 
 
 def _figure(width: float = 7.0, height: float = 4.2):
