@@ -15,7 +15,9 @@ which reproduced all seven summaries and trajectories bit for bit); the
 sphere predicted at the collision time (issue 12), every other entry unchanged;
 then all of them when the vehicle was calibrated to the paper's timeline
 (faster attitude and velocity loops, square-root position loop, 3.6 m/s
-cruise; issue 12).
+cruise; issue 12); then again only to add the summary's new
+``avoidance.first_aiming_point`` and ``first_avoid_obstacle`` keys (every
+other value unchanged).
 """
 
 from __future__ import annotations

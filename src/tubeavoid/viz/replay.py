@@ -65,7 +65,7 @@ from tubeavoid.params import LidarParams
 from tubeavoid.sim.events import Event, extract_events
 from tubeavoid.sim.result import RunResult
 from tubeavoid.viz.animation import frame_ticks
-from tubeavoid.viz.figures import OBSTACLE_COLORS, RUN_COLORS
+from tubeavoid.viz.style import OBSTACLE_COLORS, RUN_COLORS
 
 __all__ = [
     "FRAME_RATE_HZ",
