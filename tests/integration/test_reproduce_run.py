@@ -122,3 +122,18 @@ def test_aiming_points_and_source_windows(report):
             assert w["n"] == pytest.approx((w["end_s"] - w["start_s"]) / 0.05, abs=1)
         elif w["start_s"] > end:
             assert w["n"] == 0 and w["agree"] is None
+
+
+def test_index_links_a_replay_per_run_the_table_and_every_figure(report):
+    pytest.importorskip("plotly", reason="the replays need the 'view' extra")
+    rep, out, lines = report
+    html = (out / "index.html").read_text()
+    assert any(line.startswith("index: ") for line in lines)
+    assert 'href="REPRODUCTION.md"' in html
+    for _, scen, alg in RUN_SPECS:
+        replay = out / "replays" / f"{scen}-{alg}.html"
+        assert replay.stat().st_size > 1_000_000  # plotly inlined: opens offline
+        assert f'href="replays/{scen}-{alg}.html"' in html
+        assert f'href="{scen}-{alg}.npz"' in html
+    for name in EXPECTED_FIGURES:
+        assert f'href="{name}"' in html

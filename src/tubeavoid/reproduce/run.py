@@ -23,6 +23,7 @@ from tubeavoid.reproduce.markdown import render_markdown
 from tubeavoid.reproduce.specs import (
     DOC_FIGURES,
     RUN_SPECS,
+    RUN_TITLES,
     RUNS_HERE,
     FigureInfo,
     ProgressFn,
@@ -156,7 +157,56 @@ def run_reproduction(
     n_expl = sum(1 for row in rows if row.explanation)
     log(f"table: {report.table_path} ({len(rows)} events, {n_expl} explained differences; "
         f"{report.wall_time_s:.1f} s)")
+    index = write_index(out_dir, runs, scenarios, files, [fi.path for fi in infos], log)
+    log(f"index: {index}")
     return report
+
+
+def write_index(
+    out_dir: Path,
+    runs: dict[str, RunResult],
+    scenarios: dict[str, Scenario],
+    files: dict[str, tuple[Path, Path]],
+    figures: Sequence[Path],
+    log: Callable[[str], None] = lambda _m: None,
+) -> Path:
+    """Write ``index.html`` linking the table, a 3-D replay per run and the figures.
+
+    The replays (``replays/<run>.html``, :func:`tubeavoid.viz.replay.write_replay`)
+    need plotly (the ``view`` extra); without it the index links the table,
+    the run files and the figures and says how to get the replays.
+
+    Returns
+    -------
+    Path
+        The ``index.html`` written.
+    """
+    from tubeavoid.viz.replay import write_index_html
+
+    entries: list[tuple[str, str, str]] = [("Report", "REPRODUCTION.md", "REPRODUCTION.md")]
+    try:
+        import plotly  # noqa: F401
+
+        from tubeavoid.viz.replay import write_replay
+    except ImportError:
+        write_replay = None
+        log("replays skipped: plotly is not installed (pip install 'tubeavoid[view]')")
+        entries.append(("Replays", "not written: install tubeavoid[view] and rerun",
+                        "REPRODUCTION.md"))
+    if write_replay is not None:
+        (out_dir / "replays").mkdir(exist_ok=True)
+        for run, r in runs.items():
+            stem = files[run][0].stem
+            write_replay(r, out_dir / "replays" / f"{stem}.html",
+                         lidar=scenarios[run].params.sensor, title=RUN_TITLES[run])
+            entries.append(("Replays (3-D, in the browser)", RUN_TITLES[run],
+                            f"replays/{stem}.html"))
+    for run, (npz, js) in files.items():
+        entries.append(("Runs", f"{RUN_TITLES[run]}: summary (JSON)", js.name))
+        entries.append(("Runs", f"{RUN_TITLES[run]}: result (npz, for tubeavoid view)", npz.name))
+    for path in figures:
+        entries.append(("Figures", path.name, path.name))
+    return write_index_html(out_dir / "index.html", "tubeavoid: reproduction of the paper", entries)
 
 
 _LINK = re.compile(r"(!?)\[([^\]]*)\]\(([^)\s]+\.png)\)")
