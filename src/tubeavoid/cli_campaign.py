@@ -303,7 +303,8 @@ def _run_one(config, out: Path, kw: dict[str, Any], label: str) -> dict[str, Any
         click.echo(f"resumed {out}: {run.resumed} rows were there, {run.ran} run now", err=True)
     from tubeavoid.campaign.report import finalize  # scipy and matplotlib: only at the end
 
-    return finalize(out, config, run.rows)
+    # real simulations only: a custom --trial has no run to replay
+    return finalize(out, config, run.rows, replays=kw["trial"] is None)
 
 
 def _table(summary: dict[str, Any], algorithms: tuple[str, ...]) -> str:

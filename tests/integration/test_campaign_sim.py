@@ -58,6 +58,14 @@ def test_campaign_rows_match_a_run_of_the_encounter_file(tmp_path):
     assert ref["outcome"] == "goal_reached"
     # obstacle-free straight flight: path a little short of the goal distance (0.5 m tolerance)
     assert ref["path_length_m"] == pytest.approx(ref["goal_distance_m"] - 0.5, abs=0.1)
+    # the report links a replay of tube's closest approach, flown again from its file
+    pytest.importorskip("plotly", reason="replays need the 'view' extra")
+    finalize(tmp_path, config, run.rows, replays=True)
+    report = (tmp_path / "report.md").read_text()
+    href = "replays/enc-00000-tube.html"
+    assert f"[{href}]({href})" in report and "closest approach" in report
+    assert (tmp_path / href).stat().st_size > 1_000_000
+    assert f"min separation {row['min_separation_m']:.2f} m" in report
 
 
 def test_dask_and_local_pool_agree_on_real_runs(tmp_path):

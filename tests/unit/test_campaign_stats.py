@@ -171,3 +171,18 @@ def test_distribution_quantiles():
     assert d["median"] == 50.0
     assert d["p05"] == 5.0 and d["p95"] == 95.0
     assert distribution([])["n"] == 0
+
+
+def test_replays_are_chosen_among_failures_and_the_closest_approach():
+    from tubeavoid.campaign.replays import select_replays
+
+    rows = _campaign_rows()
+    picks = select_replays(rows, ["tube", "none"], max_failures=3)
+    assert {r["algorithm"] for r, _ in picks} == {"tube"}  # none is not an avoider
+    tube = [r for r in rows if r["algorithm"] == "tube"]
+    collided = sorted((r for r in tube if r["outcome"] == "collision"),
+                      key=lambda r: r["min_separation_m"])
+    assert [r for r, why in picks if why == "collision"] == collided[:3]
+    safe = [r for r in tube if r["outcome"] != "collision"]
+    closest = min(safe, key=lambda r: r["min_separation_m"])
+    assert [r for r, why in picks if why == "closest approach"] == [closest]

@@ -247,13 +247,29 @@ def render_report(config: CampaignConfig, summary: dict[str, Any],
 
 def finalize(
     out_dir: str | Path, config: CampaignConfig, rows: Sequence[dict[str, Any]],
-    figures: bool = True,
+    figures: bool = True, replays: bool = False,
 ) -> dict[str, Any]:
-    """Write ``summary.json``, the figures and ``report.md``; return the summary."""
+    """Write ``summary.json``, the figures and ``report.md``; return the summary.
+
+    With ``replays``, the failed and closest encounters of each algorithm are
+    flown again and written as 3-D replays that the report links
+    (:mod:`tubeavoid.campaign.replays`).
+    """
     out = Path(out_dir)
     summary = build_summary(config, rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if figures:
         write_figures(out, config, rows, summary)
-    (out / "report.md").write_text(render_report(config, summary, rows), encoding="utf-8")
+    links = []
+    if replays:
+        from tubeavoid.campaign.replays import write_campaign_replays
+
+        links = write_campaign_replays(out, rows, config.algorithms)
+    text = render_report(config, summary, rows)
+    if links:
+        text += "\n## Replays (3-D, open in a browser)\n\n" + "\n".join(
+            f"- {lk.algorithm}, {lk.encounter_id} ({lk.reason}, min separation "
+            f"{lk.min_separation_m:.2f} m): [{lk.href}]({lk.href})" for lk in links
+        ) + "\n"
+    (out / "report.md").write_text(text, encoding="utf-8")
     return summary
