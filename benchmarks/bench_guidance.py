@@ -34,6 +34,7 @@ from tubeavoid.guidance import (
     tube_aiming_point,
 )
 from tubeavoid.guidance.orca import orca_aiming_point
+from tubeavoid.guidance.tube_safe import tube_safe_aiming_point
 from tubeavoid.guidance.vo import vo_aiming_point
 from tubeavoid.params import ORCAParams, VOParams
 
@@ -91,6 +92,7 @@ def main() -> None:
     rng = np.random.default_rng(20240611)
     tube_p, cone_p, vo_p, orca_p = TubeParams(), ConeParams(), VOParams(), ORCAParams()
     rows = []
+    safe_ratio = []
     for n in (1, 3, 10):
         cases = [random_encounter(n, rng) for _ in range(40)]
         decisions = [tube_aiming_point(r, v, GOAL, obs, params=tube_p) for r, v, obs in cases]
@@ -108,6 +110,8 @@ def main() -> None:
             sum(d.fallback is not None for d in vo_d),
             sum(d.fallback is not None for d in orca_d),
         )
+        ls = _latencies(tube_safe_aiming_point, cases, tube_p, repeats=5)
+        safe_ratio.append((n, np.median(ls[1]) / np.median(lt[1]), np.median(ls[0])))
         rows.append((n, n_cand, n_pruned, n_fallback, lt, lc, lv, lo, peers))
 
     print(f"{'obstacles':>9} {'candidates':>10} {'pruned':>7} {'fallbacks':>9} "
@@ -129,6 +133,10 @@ def main() -> None:
           f"{'orca least_violation':>21}")
     for n, *_, (vo_cand, vo_fb, orca_fb) in rows:
         print(f"{n:>9d} {vo_cand:>24.0f} {vo_fb:>10d}/40 {orca_fb:>18d}/40")
+    print()
+    print(f"{'obstacles':>9} {'tube-safe median':>17} {'tube-safe / tube (cpu)':>23}")
+    for n, ratio, med in safe_ratio:
+        print(f"{n:>9d} {med * 1e3:>14.3f} ms {ratio:>22.2f}x")
     print("(wall-clock median/p90 over 40 random encounters x 5 calls; 'tube cpu' is the")
     print(" median process CPU time, less sensitive to other load ('vo cpu' the same for vo);")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
