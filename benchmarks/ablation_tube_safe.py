@@ -1,0 +1,84 @@
+"""Ablation of ``tube-safe``: each change alone and each change removed, on the same encounters.
+
+Run: ``python benchmarks/ablation_tube_safe.py [--n 100] [--seed 11] [--workers 2]``.
+Flies the campaign generator's encounters ``0 .. n-1`` of ``--seed`` (the
+development seed 11 by default, not the evaluation seed 2026) with the paper's
+tube and with ``tube-safe`` under every switch setting of ``TubeSafeParams``,
+each run with the encounter's own seed, and prints one Markdown row per
+variant: collisions, runs below the 2 m margin (of the designed collision
+courses), minimum-separation median and 5th percentile, goal rate, median goal
+time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import multiprocessing as mp
+import time
+
+import numpy as np
+
+from tubeavoid.campaign.generator import generate_encounters
+from tubeavoid.sim import simulate
+
+_OFF = {
+    "clearance_slack_m": 0.0, "goal_path_threats": False, "lead_time_s": 0.0,
+    "min_lookahead_s": 0.0, "full_speed_escape": False, "occlusion_coast_s": 0.0,
+    "stale_scan_hold_s": 0.0,
+}  # fmt: skip
+_ON = {
+    "clearance_slack_m": 0.4, "goal_path_threats": True, "lead_time_s": 0.3,
+    "min_lookahead_s": 1.5, "full_speed_escape": True,
+}  # fmt: skip
+VARIANTS: dict[str, tuple[str, dict]] = {
+    "tube (the paper)": ("tube", {}),
+    "tube-safe, every change off": ("tube-safe", _OFF),
+    **{f"only {k}": ("tube-safe", {**_OFF, k: v}) for k, v in _ON.items()},
+    **{f"all but {k}": ("tube-safe", {k: _OFF[k]}) for k in _ON},
+    "tube-safe (all on)": ("tube-safe", {}),
+}
+"""Variant label -> (algorithm, TubeSafeParams overrides)."""
+
+
+def _run(task):
+    enc, label = task
+    algorithm, overrides = VARIANTS[label]
+    scen = enc.scenario()
+    if overrides:
+        safe = dataclasses.replace(scen.params.tube_safe, **overrides)
+        scen = dataclasses.replace(scen, params=dataclasses.replace(scen.params, tube_safe=safe))
+    s = simulate(scen, algorithm, seed=enc.sim_seed).summary()
+    return label, enc.clear, s["outcome"], s["min_separation_m"], s["goal_time_s"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    encounters = generate_encounters(args.n, args.seed)
+    tasks = [(e, label) for e in encounters for label in VARIANTS]
+    t0 = time.perf_counter()
+    with mp.get_context("fork").Pool(args.workers) as pool:
+        rows = pool.map(_run, tasks, chunksize=1)
+    n_course = sum(not e.clear for e in encounters)
+    print(f"| variant | collisions | below 2 m (of {n_course} collision courses) | "
+          "min sep median / 5th pct (m) | goal reached | goal time median (s) |")
+    print("|---|---|---|---|---|---|")
+    for label in VARIANTS:
+        own = [r for r in rows if r[0] == label]
+        coll = sum(r[2] == "collision" for r in own)
+        below = sum(r[3] < 2.0 for r in own if not r[1])
+        sep = np.array([r[3] for r in own])
+        goal = [r[4] for r in own if r[4] is not None]
+        print(f"| {label} | {coll}/{len(own)} | {below} | {np.median(sep):.2f} / "
+              f"{np.percentile(sep, 5):.2f} | {len(goal)}/{len(own)} | "
+              f"{np.median(goal):.2f} |")
+    print(f"({len(rows)} runs in {time.perf_counter() - t0:.0f} s, {args.workers} workers, "
+          f"seed {args.seed})")
+
+
+if __name__ == "__main__":
+    main()
