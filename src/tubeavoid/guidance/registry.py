@@ -82,8 +82,13 @@ class GuidanceLaw:
         return None if self.binder is None else self.binder(params)
 
 
+def _tube_params(params: AllParams):
+    """The run's TubeParams with eq. (13)'s v_avg resolved (the cruise speed unless set)."""
+    return dataclasses.replace(params.guidance, v_avg=params.guidance_speed_mps)
+
+
 def _bind_tube(params: AllParams) -> BoundLaw:
-    prm = dataclasses.replace(params.guidance, v_avg=params.guidance_speed_mps)
+    prm = _tube_params(params)
 
     def tube(p, v, g, obstacles):
         return tube_aiming_point(p, v, g, obstacles, params=prm)
@@ -101,7 +106,7 @@ def _bind_cone(params: AllParams) -> BoundLaw:
 
 
 def _bind_tube_safe(params: AllParams) -> BoundLaw:
-    prm = dataclasses.replace(params.guidance, v_avg=params.guidance_speed_mps)
+    prm = _tube_params(params)
     safe = params.tube_safe
 
     def tube_safe(p, v, g, obstacles):

@@ -71,12 +71,13 @@ from tubeavoid.guidance.tube import D_S_QUANTUM_M, _circles, _hold_clearance
 from tubeavoid.params import TubeParams, TubeSafeParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
 
-__all__ = ["escape_direction", "tube_safe_aiming_point"]
+__all__ = ["escape_direction", "sphere_directions", "tube_safe_aiming_point"]
 
 
 @lru_cache(maxsize=8)
-def _sphere_directions(n: int) -> np.ndarray:
-    """``n`` unit vectors on a Fibonacci sphere, (n, 3), NED."""
+def sphere_directions(n: int) -> np.ndarray:
+    """``n`` unit vectors on a Fibonacci sphere, (n, 3), NED, read-only (the
+    exit directions here and the reachability bound of the reproduction)."""
     k = np.arange(n) + 0.5
     z = 1.0 - 2.0 * k / n
     rho = np.sqrt(1.0 - z * z)
@@ -124,7 +125,7 @@ def escape_direction(
     score : float
         Its least clearance, m.
     """
-    u = _sphere_directions(params.escape_directions)  # (D, 3)
+    u = sphere_directions(params.escape_directions)  # (D, 3)
     tau = params.lead_time_s
     t = np.arange(params.escape_settle_s, params.escape_horizon_s + 1e-9, 0.1)  # (T,)
     fly = np.maximum(t - tau, 0.0)

@@ -16,18 +16,11 @@ import math
 
 import numpy as np
 
+from tubeavoid.guidance.tube_safe import sphere_directions
 from tubeavoid.params import GRAVITY_MPS2, ControllerParams
 from tubeavoid.sim.result import RunResult
 
 __all__ = ["closest_reachable_separation"]
-
-
-def _directions(n: int) -> np.ndarray:
-    k = np.arange(n) + 0.5
-    z = 1.0 - 2.0 * k / n
-    rho = np.sqrt(1.0 - z * z)
-    phi = k * math.pi * (3.0 - math.sqrt(5.0))
-    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
 
 
 def closest_reachable_separation(
@@ -71,7 +64,7 @@ def closest_reachable_separation(
     k1 = min(int(round(t_until_s / result.dt)), result.t.size - 1)
     p = np.repeat(result.state[k0, 0:3][None], n_directions, axis=0)
     v = np.repeat(result.state[k0, 3:6][None], n_directions, axis=0)
-    acc = a_max * _directions(n_directions)
+    acc = a_max * sphere_directions(n_directions)
     best, best_t = math.inf, float(result.t[k0])
     stride = max(int(round(step_s / result.dt)), 1)
     radius = float(result.radii[obstacle])
