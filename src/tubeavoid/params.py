@@ -736,14 +736,35 @@ class TubeSafeParams:
     """An obstacle is a threat also while the straight cruise flight to the goal
     would enter its r_s (eq. 4 along that flight), not only along the current
     velocity: avoidance is not released into a turn that cuts into r_s."""
-    lead_time_s: float = 0.3
-    """tau, s (0: off): the flight check starts where the vehicle will be after
-    carrying on at its current velocity for tau (velocity-loop time constant
-    1/5.125 s plus the 0.1 s tilt build-up of ``ControllerParams``)."""
+    lead_time_s: float = 0.0
+    """tau, s (0: off, the default): the straight flight check starts where the
+    vehicle will be after carrying on at its current velocity for tau. Off by
+    default since the turn check (``turn_check``) flies the turn itself: on the
+    development encounters (seed 11, 200) with the turn check, tau = 0.3 s left
+    4.0 % of the runs below the 2 m margin and tau = 0 left 1.0 %, for 0.10 s
+    more median time overhead (0.86 and 0.96 s)."""
     min_lookahead_s: float = 1.5
     """Least distance of a checked flight and of the aiming point, in seconds of
     cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
     square-root position loop brakes, so the vehicle keeps cruise speed."""
+    ranking: str = "goal"
+    """Order in which candidates are checked: "goal" (eq. 11, distance to the
+    goal, the tube's), "path" (length of the flight through the candidate to
+    the goal) or "heading" (angle between the candidate's and the goal's
+    directions: the least deviation first, as velocity obstacles do)."""
+    turn_check: bool = True
+    """Also fly each checked candidate as the vehicle turns onto it from its
+    velocity now (``turn_delay_s``, then ``turn_accel_mps2``), and keep the
+    smaller clearance: the straight check cuts the inside of the turn (the
+    development encounters' dips below 2 m came as the vehicle turned towards
+    its aiming point; issue 14's tilt-limited point mass fixed Sim I at 14
+    times the CPU). Only the candidates that reach the exact check are flown."""
+    turn_accel_mps2: float | None = None
+    """Acceleration of that turn, m/s^2; None: g tan(``max_tilt_deg``) of the
+    controller (3.57 at 20 degrees), the tilt-limited horizontal acceleration."""
+    turn_delay_s: float = 0.1
+    """Time before the turn starts, s: the tilt build-up of the attitude loop
+    (natural frequency 20 rad/s, ``ControllerParams``)."""
     full_speed_escape: bool = True
     """Inside an r_s, leave along the sampled direction that keeps the most
     clearance at cruise speed, aiming ``escape_lead_s`` of cruise ahead, instead
@@ -774,15 +795,37 @@ class TubeSafeParams:
             "min_lookahead_s": (0.0, 10.0, True),
             "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
             "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
+            "turn_delay_s": (0.0, 2.0, True),
         })
+        if self.turn_accel_mps2 is not None:
+            _check_ranges(self, {"turn_accel_mps2": (0.0, 100.0, False)})
         _check_int(self, "escape_directions")
         if self.escape_directions < 6:
             raise ValueError("TubeSafeParams.escape_directions must be >= 6")
         if self.escape_settle_s >= self.escape_horizon_s:
             raise ValueError("TubeSafeParams.escape_settle_s must be below escape_horizon_s")
-        for name in ("full_speed_escape", "goal_path_threats"):
+        if self.ranking not in ("goal", "path", "heading"):
+            raise ValueError("TubeSafeParams.ranking must be 'goal', 'path' or 'heading'")
+        for name in ("full_speed_escape", "goal_path_threats", "turn_check"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"TubeSafeParams.{name} must be true or false")
+
+    @property
+    def turn_accel(self) -> float:
+        """The turn's acceleration, m/s^2: ``turn_accel_mps2``, or g tan(20 deg)
+        of the default controller when None (see :meth:`resolved`)."""
+        if self.turn_accel_mps2 is not None:
+            return self.turn_accel_mps2
+        return GRAVITY_MPS2 * math.tan(math.radians(ControllerParams().max_tilt_deg))
+
+    def resolved(self, control: ControllerParams | None = None) -> TubeSafeParams:
+        """A copy with ``turn_accel_mps2`` filled in from ``control``'s tilt
+        limit (default: the default controller) when it follows the vehicle."""
+        c = ControllerParams() if control is None else control
+        a = self.turn_accel_mps2
+        if a is None:
+            a = GRAVITY_MPS2 * math.tan(math.radians(c.max_tilt_deg))
+        return dataclasses.replace(self, turn_accel_mps2=a)
 
 
 @dataclass(frozen=True)

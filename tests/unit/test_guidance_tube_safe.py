@@ -13,7 +13,7 @@ from tubeavoid.avoider import Avoider
 from tubeavoid.guidance import ObstacleEstimate, TubeParams, tube_aiming_point
 from tubeavoid.guidance.registry import get_law
 from tubeavoid.guidance.selection import path_clearances
-from tubeavoid.guidance.tube_safe import escape_direction, tube_safe_aiming_point
+from tubeavoid.guidance.tube_safe import TurnChecker, escape_direction, tube_safe_aiming_point
 from tubeavoid.params import AllParams, TubeSafeParams
 
 GOAL = np.array([30.0, 0.0, 0.0])
@@ -21,7 +21,7 @@ TUBE = TubeParams()
 SPEED = TUBE.speed_mps
 ALL_OFF = TubeSafeParams(
     clearance_slack_m=0.0, goal_path_threats=False, lead_time_s=0.0, min_lookahead_s=0.0,
-    full_speed_escape=False, occlusion_coast_s=0.0, stale_scan_hold_s=0.0,
+    full_speed_escape=False, occlusion_coast_s=0.0, stale_scan_hold_s=0.0, turn_check=False,
 )  # fmt: skip
 
 
@@ -149,3 +149,122 @@ def test_pipeline_options_coast_longer_and_hold_on_stale_scans():
             np.testing.assert_array_equal(outs[-1].setpoint, goal)
         out = avoider.step(0.5, np.zeros((0, 3)), pos, vel, goal)  # a scan again
         assert not out.stale and np.array_equal(out.setpoint, goal)
+
+
+def _turn_checker(r, v, cand, obstacles, accel, delay):
+    P, V, A, R = _arrays(obstacles)
+    return TurnChecker(
+        r, cand, P, V, A, R, SPEED, 0.05, None,
+        r_now=r, v_now=v, P_now=P, V_now=V, accel=accel, delay=delay,
+    )
+
+
+def _integrated_clearance(r, v, p, obstacles, accel, delay, dt=1e-4):
+    """The turn model flown by explicit integration: v held for ``delay``, then
+    velocity moved at ``accel`` towards ``SPEED * unit(p - r)``; clearance to
+    static spheres until the straight time plus delay plus half the turn."""
+    w = (p - r) * (SPEED / np.linalg.norm(p - r))
+    dv = w - v
+    turn = np.linalg.norm(dv) / accel
+    horizon = np.linalg.norm(p - r) / SPEED + delay + 0.5 * turn
+    x, vel, t, best = r.astype(float).copy(), v.astype(float).copy(), 0.0, np.inf
+    while t < horizon:
+        if t >= delay:
+            gap = w - vel
+            n = np.linalg.norm(gap)
+            if n > 0.0:
+                vel = vel + gap * min(1.0, accel * dt / n)
+        x = x + vel * dt
+        t += dt
+        for o in obstacles:
+            best = min(best, np.linalg.norm(x - o.position) - o.radius)
+    return best
+
+
+def test_turn_check_follows_the_turning_flight_and_rejects_a_cut_corner():
+    """Flying +x at cruise towards an aiming point 5.4 m to the right (+y): the
+    straight flight from here passes 3 m from the sphere's centre at (3, 2.5),
+    2 m clear of its 1 m radius, but the vehicle first carries on along +x while
+    it turns (0.1 s, then 3.57 m/s^2), and that curve runs through the sphere."""
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    obs = [_obs((3.0, 2.5, 0.0), radius=1.0)]
+    p = np.array([[0.0], [1.5 * SPEED], [0.0]])
+    accel = 9.80665 * math.tan(math.radians(20.0))
+    chk = _turn_checker(r, v, p, obs, accel, 0.1)
+    straight = path_clearances(r, p.T, *_arrays(obs), SPEED, 0.05)
+    assert straight[0] == pytest.approx(2.0, abs=1e-3)  # sampled every 0.18 m
+    turn = chk._turn_clearance(np.array([0]))[0]
+    assert turn < -0.3  # the corner of the turn is inside the sphere
+    assert chk.clearance(np.array([0]))[0] == pytest.approx(turn)
+    # The closed form matches an explicit integration of the same model (0.05 s samples).
+    assert turn == pytest.approx(_integrated_clearance(r, v, p[:, 0], obs, accel, 0.1), abs=0.03)
+
+
+def test_turn_check_changes_nothing_when_already_flying_at_the_candidate():
+    """Velocity already w: the turning flight is the straight one from here."""
+    obs = [_obs((6.0, 4.0, 1.0), v=(0.0, -1.0, 0.0), radius=2.0)]
+    r = np.zeros(3)
+    p = np.array([[8.0], [0.0], [0.0]])
+    v = np.array([SPEED, 0.0, 0.0])
+    chk = _turn_checker(r, v, p, obs, 3.57, 0.0)
+    P, V, A, R = _arrays(obs)
+    straight = path_clearances(r, p.T, P, V, A, R, SPEED, 0.05)[0]
+    turn = chk._turn_clearance(np.array([0]))[0]
+    assert turn == pytest.approx(straight, abs=2e-3)
+
+
+def test_turn_check_steers_tube_safe_away_from_a_candidate_it_cannot_fly():
+    """A sphere (r_s 2.5 m) 8 m ahead, drifting left at 1 m/s, the vehicle at
+    cruise along +x. Without the turn check the chosen flight's turning path
+    enters r_s (by 0.14 m); with it, the chosen one's keeps the 0.4 m slack."""
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    obs = [_obs((8.0, 0.5, 0.0), v=(0.0, -1.0, 0.0), radius=2.5)]
+    accel = 9.80665 * math.tan(math.radians(20.0))
+    on = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams())
+    off = tube_safe_aiming_point(
+        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(turn_check=False))
+    assert on.avoid and off.avoid and on.fallback is None and off.fallback is None
+
+    def turn(d):
+        return _turn_checker(r, v, d.aiming_point[:, None], obs, accel, 0.1)._turn_clearance(
+            np.array([0]))[0]
+
+    assert turn(off) < -0.1
+    assert turn(on) > 0.39
+
+
+def _ramp_min_clearance(r, v, u, P, V, R, accel, delay, t0, t1, dt=1e-3):
+    """Least clearance over [t0, t1] of the turn onto ``u * SPEED``, integrated."""
+    w = u * SPEED
+    x, vel, best = r.astype(float).copy(), v.astype(float).copy(), np.inf
+    for k in range(int(round(t1 / dt))):
+        t = k * dt
+        if t >= delay:
+            gap = w - vel
+            n = np.linalg.norm(gap)
+            if n > 0.0:
+                vel = vel + gap * min(1.0, accel * dt / n)
+        x = x + vel * dt
+        if t + dt >= t0 - 1e-12:
+            best = min(best, float(np.min(np.linalg.norm(x - (P + (t + dt) * V), axis=1) - R)))
+    return best
+
+
+def test_escape_with_the_turn_model_picks_an_exit_the_vehicle_can_fly():
+    """A head-on sphere closing at 8.6 m/s: the instant-turn model picks a flight
+    back and to the side (it assumes the 3.6 m/s forward speed vanishes at
+    once); flown as the vehicle really turns (0.1 s, then 3.57 m/s^2) that exit
+    comes closer to the sphere than the exit the turn model picks."""
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    P, V = np.array([[10.0, 0.0, 0.0]]), np.array([[-5.0, 0.0, 0.0]])
+    A, R = np.zeros((1, 3)), np.array([4.6])
+    on = TubeSafeParams().resolved()
+    off = TubeSafeParams(turn_check=False)
+    u_on, _ = escape_direction(r, v, P, V, A, R, SPEED, on)
+    u_off, _ = escape_direction(r, v, P, V, A, R, SPEED, off)
+    assert u_off[0] < -0.5 and u_on[0] > 0.0  # back versus onward and aside
+    acc = on.turn_accel_mps2
+    assert acc == pytest.approx(9.80665 * math.tan(math.radians(20.0)))
+    c_on = _ramp_min_clearance(r, v, u_on, P, V, R, acc, 0.1, 0.5, 2.0)
+    c_off = _ramp_min_clearance(r, v, u_off, P, V, R, acc, 0.1, 0.5, 2.0)
+    assert c_on > c_off + 0.5

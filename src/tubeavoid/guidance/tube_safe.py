@@ -71,7 +71,10 @@ from tubeavoid.guidance.tube import D_S_QUANTUM_M, _circles, _hold_clearance
 from tubeavoid.params import TubeParams, TubeSafeParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
 
-__all__ = ["escape_direction", "sphere_directions", "tube_safe_aiming_point"]
+HEADING_QUANTUM_RAD = 1e-9
+"""Headings equal within this are ties (rad), broken by candidate index."""
+
+__all__ = ["TurnChecker", "escape_direction", "sphere_directions", "tube_safe_aiming_point"]
 
 
 @lru_cache(maxsize=8)
@@ -99,9 +102,11 @@ def escape_direction(
 ) -> tuple[np.ndarray, float]:
     """Exit direction whose cruise-speed flight keeps the most clearance.
 
-    Each sampled direction ``u`` is flown as ``r + v tau + u speed (t - tau)``
-    for ``t`` in ``[tau, horizon]`` (``tau`` = ``lead_time_s``: the vehicle
-    first carries on at its velocity), against every obstacle's eq. (2) path;
+    Each sampled direction ``u`` is flown as the vehicle turns onto it (with
+    ``turn_check``: the ramp of :class:`TurnChecker`, ``v`` held for
+    ``turn_delay_s`` then changed at ``turn_accel`` to ``u speed``; without it
+    ``r + v tau + u speed (t - tau)``, ``tau`` = ``lead_time_s``), against every
+    obstacle's eq. (2) path;
     its score is the least clearance (distance - r_s) over the samples from
     ``escape_settle_s`` on. The largest score wins (ties: lowest index).
 
@@ -126,11 +131,19 @@ def escape_direction(
         Its least clearance, m.
     """
     u = sphere_directions(params.escape_directions)  # (D, 3)
-    tau = params.lead_time_s
     t = np.arange(params.escape_settle_s, params.escape_horizon_s + 1e-9, 0.1)  # (T,)
-    fly = np.maximum(t - tau, 0.0)
-    start = r + v * np.minimum(t, tau)[:, None]  # (T, 3)
-    path = start[None, :, :] + u[:, None, :] * (speed * fly)[None, :, None]  # (D, T, 3)
+    if params.turn_check:
+        # The turn of TurnChecker: v for turn_delay_s, then a ramp to u * speed.
+        dv = u * speed - v  # (D, 3)
+        turn = np.sqrt((dv * dv).sum(axis=1))[:, None] / params.turn_accel  # (D, 1)
+        tt = np.maximum(t[None, :] - params.turn_delay_s, 0.0)  # (D, T)
+        ramp = np.where(tt <= turn, tt * tt / (2.0 * np.maximum(turn, 1e-12)), tt - 0.5 * turn)
+        path = (r + t[:, None] * v)[None, :, :] + ramp[:, :, None] * dv[:, None, :]  # (D, T, 3)
+    else:
+        tau = params.lead_time_s
+        fly = np.maximum(t - tau, 0.0)
+        start = r + v * np.minimum(t, tau)[:, None]  # (T, 3)
+        path = start[None, :, :] + u[:, None, :] * (speed * fly)[None, :, None]  # (D, T, 3)
     tt = t[:, None, None]
     centres = P[None] + tt * V[None] + (0.5 * tt * tt) * A[None]  # eq. (2), (T, n, 3)
     d = path[:, :, None, :] - centres[None]  # (D, T, n, 3)
@@ -138,6 +151,70 @@ def escape_direction(
     score = clear.min(axis=(1, 2))
     best = int(np.argmax(score))
     return u[best].copy(), float(score[best])
+
+
+class TurnChecker(FlightChecker):
+    """The flight check of eqs. (12)-(14), also flown as the vehicle turns.
+
+    The straight check assumes the vehicle is already flying at ``v_avg``
+    towards the candidate. Here each candidate is also flown from the
+    vehicle's position ``r`` and velocity ``v`` now: ``v`` is kept for
+    ``delay`` (tilt build-up), then changes at constant acceleration ``accel``
+    towards ``w = speed * unit(p - r)``, then ``w`` is held:
+    ``x(t) = r + v t + (w - v) s(t)``, ``s`` the ramp integral. Samples every
+    ``step`` s up to the time to reach ``p`` (straight time plus ``delay`` plus
+    half the turn); each obstacle follows eq. (2) from now. A candidate's
+    clearance is the smaller of the two checks', so the screening bounds stay
+    upper bounds.
+
+    Parameters
+    ----------
+    r_now, v_now : ndarray, shape (3,)
+        UAV position (m) and velocity (m/s) now, NED.
+    P_now, V_now : ndarray, shape (n, 3)
+        Obstacle positions and velocities now (eq. 2 from now), NED, SI.
+    accel : float
+        Acceleration of the turn, m/s^2.
+    delay : float
+        Time before the turn starts, s.
+    *args, **kwargs
+        The :class:`~tubeavoid.guidance.selection.FlightChecker` arguments.
+    """
+
+    def __init__(self, *args, r_now, v_now, P_now, V_now, accel: float, delay: float,
+                 **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.r_now, self.v_now = r_now, v_now
+        self.P_now, self.V_now = P_now, V_now
+        self.accel, self.delay = float(accel), float(delay)
+
+    def clearance(self, idx: np.ndarray) -> np.ndarray:
+        """Smaller of the straight and the turning flight's clearance, m, (len(idx),)."""
+        base = super().clearance(idx)
+        if idx.shape[0] == 0 or self.P.shape[0] == 0:
+            return base
+        return np.minimum(base, self._turn_clearance(idx))
+
+    def _turn_clearance(self, idx: np.ndarray) -> np.ndarray:
+        p = np.stack([self.X.take(idx), self.Y.take(idx), self.Z.take(idx)], axis=1)  # (b, 3)
+        d = p - self.r_now
+        lp = np.sqrt((d * d).sum(axis=1))
+        w = d * (self.v_avg / np.maximum(lp, 1e-9))[:, None]
+        dv = w - self.v_now  # (b, 3)
+        turn = np.sqrt((dv * dv).sum(axis=1)) / self.accel  # T, s
+        horizon = lp / self.v_avg + self.delay + 0.5 * turn  # (b,)
+        t = np.arange(1, int(np.ceil(horizon.max() / self.step)) + 1) * self.step  # (K,)
+        tt = np.maximum(t[None, :] - self.delay, 0.0)  # (b, K)
+        T = turn[:, None]
+        ramp = np.where(tt <= T, tt * tt / (2.0 * np.maximum(T, 1e-12)), tt - 0.5 * T)
+        x = (self.r_now[None, None, :] + t[None, :, None] * self.v_now[None, None, :]
+             + ramp[:, :, None] * dv[:, None, :])  # (b, K, 3)
+        c = (self.P_now[None] + t[:, None, None] * self.V_now[None]
+             + (0.5 * t * t)[:, None, None] * self.A[None])  # eq. (2), (K, n, 3)
+        gap = x[:, :, None, :] - c[None]  # (b, K, n, 3)
+        clear = np.sqrt(np.einsum("bknj,bknj->bkn", gap, gap)) - self.R  # (b, K, n)
+        clear = np.where((t[None, :] <= horizon[:, None])[:, :, None], clear, np.inf)
+        return clear.min(axis=(1, 2))
 
 
 def tube_safe_aiming_point(
@@ -238,7 +315,6 @@ def tube_safe_aiming_point(
     else:
         r0, P0, V0 = r, P, V
     d_s = circles.goal_distances(prm.n_phi, g)  # eq. (11)
-    keys = ranking_keys(d_s, D_S_QUANTUM_M)
     if sp.min_lookahead_s > 0.0:
         # Candidates nearer than the look-ahead are pushed out along their own
         # direction: the checked flight and the aiming point lie that far, so
@@ -249,13 +325,35 @@ def tube_safe_aiming_point(
         reach = speed * sp.min_lookahead_s
         scale = np.where(lp > 1e-9, np.maximum(1.0, reach / np.maximum(lp, 1e-9)), 1.0)
         cand = np.ascontiguousarray(r0[:, None] + rel * scale)
+    quantum = D_S_QUANTUM_M
+    if sp.ranking == "path":
+        # The length of the flight through the aiming point, |c - r0| + |g - c|.
+        rel = cand - r0[:, None]
+        to_g = g[:, None] - cand
+        d_s = np.sqrt((rel * rel).sum(axis=0)) + np.sqrt((to_g * to_g).sum(axis=0))
+    elif sp.ranking == "heading":
+        # The turn away from the goal's direction, rad: the least deviation first.
+        rel = cand - r0[:, None]
+        to_g = g - r0
+        cos = (to_g @ rel) / np.maximum(
+            np.sqrt((rel * rel).sum(axis=0)) * float(np.linalg.norm(to_g)), 1e-12)
+        d_s = np.arccos(np.clip(cos, -1.0, 1.0))
+        quantum = HEADING_QUANTUM_RAD
+    keys = ranking_keys(d_s, quantum)
     exit_fallback = sp.full_speed_escape
     # The slack is given up in steps (full, half, none) before any fallback.
     levels = (1.0, 0.5, 0.0) if np.any(slack > 0.0) else (0.0,)
     fallback = None
     for i, f in enumerate(levels):
         last = i == len(levels) - 1
-        checker = FlightChecker(r0, cand, P0, V0, A, R + f * slack, speed, prm.detect_step, source)
+        radii = R + f * slack
+        if sp.turn_check:
+            checker = TurnChecker(
+                r0, cand, P0, V0, A, radii, speed, prm.detect_step, source,
+                r_now=r, v_now=v, P_now=P, V_now=V, accel=sp.turn_accel, delay=sp.turn_delay_s,
+            )
+        else:
+            checker = FlightChecker(r0, cand, P0, V0, A, radii, speed, prm.detect_step, source)
         res = first_passing(keys, checker, find_best=last and not exit_fallback)
         if res.passed:
             fallback = None if i == 0 else ("half_slack" if f > 0.0 else "no_slack")
