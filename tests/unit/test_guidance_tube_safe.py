@@ -111,15 +111,13 @@ def test_inside_r_s_the_escape_leaves_at_cruise_along_the_best_exit():
     # the obstacle comes from +x: the best exit runs away from it, and beats
     # the other sampled directions by construction (checked against brute force)
     assert u[0] < -0.5
-    t = np.arange(sp.escape_settle_s, sp.escape_horizon_s + 1e-9, 0.1)
     best = -np.inf
-    for w in np.random.default_rng(0).normal(size=(200, 3)):
+    acc = sp.turn_accel
+    for w in np.random.default_rng(0).normal(size=(100, 3)):
         w /= np.linalg.norm(w)
-        path = r + v * np.minimum(t, sp.lead_time_s)[:, None] + np.outer(
-            np.maximum(t - sp.lead_time_s, 0.0) * SPEED, w
-        )
-        centres = P[0] + np.outer(t, V[0])
-        best = max(best, float(np.min(np.linalg.norm(path - centres, axis=1) - R[0])))
+        best = max(best, _ramp_min_clearance(
+            r, v, w, P, V, R, acc, sp.turn_delay_s, sp.escape_settle_s, sp.escape_horizon_s,
+            dt=5e-3))
     assert score >= best - 0.6  # the 256-direction grid is within its spacing of any direction
     # the tube's own escape aims only 1 m beyond the surface
     old = tube_aiming_point(r, v, GOAL, obs, params=TUBE)

@@ -163,9 +163,10 @@ class TurnChecker(FlightChecker):
     towards ``w = speed * unit(p - r)``, then ``w`` is held:
     ``x(t) = r + v t + (w - v) s(t)``, ``s`` the ramp integral. Samples every
     ``step`` s up to the time to reach ``p`` (straight time plus ``delay`` plus
-    half the turn); each obstacle follows eq. (2) from now. A candidate's
-    clearance is the smaller of the two checks', so the screening bounds stay
-    upper bounds.
+    half the turn); each obstacle follows eq. (2) from now. A candidate that
+    passes the straight check gets the smaller of the two clearances (one that
+    fails keeps its straight clearance), so the screening bounds stay upper
+    bounds and only the straight check's survivors are flown again.
 
     Parameters
     ----------
@@ -189,30 +190,47 @@ class TurnChecker(FlightChecker):
         self.accel, self.delay = float(accel), float(delay)
 
     def clearance(self, idx: np.ndarray) -> np.ndarray:
-        """Smaller of the straight and the turning flight's clearance, m, (len(idx),)."""
+        """Clearance of each candidate, m, (len(idx),): the straight flight's
+        where it fails (<= 0), else the smaller of the straight and the turning
+        flight's. The turn is flown only for the straight check's survivors."""
         base = super().clearance(idx)
-        if idx.shape[0] == 0 or self.P.shape[0] == 0:
+        ok = np.flatnonzero(base > 0.0)
+        if ok.size == 0 or self.P.shape[0] == 0:
             return base
-        return np.minimum(base, self._turn_clearance(idx))
+        base[ok] = np.minimum(base[ok], self._turn_clearance(idx[ok]))
+        return base
+
+    def _relative(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sample times (K,), ``b = r + v t - c(t)`` (K, n, 3) for the vehicle held
+        at ``v`` against eq. (2), and ``|b|^2`` (K, n), for K >= k samples (cached)."""
+        if getattr(self, "_k", 0) < k:
+            t = np.arange(1, k + 1) * self.step
+            D = self.r_now - self.P_now  # (n, 3)
+            W = self.v_now - self.V_now
+            b = D[None] + t[:, None, None] * W[None] - (0.5 * t * t)[:, None, None] * self.A[None]
+            self._t, self._b, self._bb = t, b, np.einsum("knj,knj->kn", b, b)
+            self._k = k
+        return self._t[:k], self._b[:k], self._bb[:k]
 
     def _turn_clearance(self, idx: np.ndarray) -> np.ndarray:
-        p = np.stack([self.X.take(idx), self.Y.take(idx), self.Z.take(idx)], axis=1)  # (b, 3)
+        p = np.stack([self.X.take(idx), self.Y.take(idx), self.Z.take(idx)], axis=1)  # (m, 3)
         d = p - self.r_now
         lp = np.sqrt((d * d).sum(axis=1))
         w = d * (self.v_avg / np.maximum(lp, 1e-9))[:, None]
-        dv = w - self.v_now  # (b, 3)
-        turn = np.sqrt((dv * dv).sum(axis=1)) / self.accel  # T, s
-        horizon = lp / self.v_avg + self.delay + 0.5 * turn  # (b,)
-        t = np.arange(1, int(np.ceil(horizon.max() / self.step)) + 1) * self.step  # (K,)
-        tt = np.maximum(t[None, :] - self.delay, 0.0)  # (b, K)
+        dv = w - self.v_now  # (m, 3)
+        dvv = (dv * dv).sum(axis=1)
+        turn = np.sqrt(dvv) / self.accel  # T, s
+        horizon = lp / self.v_avg + self.delay + 0.5 * turn  # (m,)
+        t, b, bb = self._relative(int(np.ceil(horizon.max() / self.step)))
+        tt = np.maximum(t[None, :] - self.delay, 0.0)  # (m, K)
         T = turn[:, None]
         ramp = np.where(tt <= T, tt * tt / (2.0 * np.maximum(T, 1e-12)), tt - 0.5 * T)
-        x = (self.r_now[None, None, :] + t[None, :, None] * self.v_now[None, None, :]
-             + ramp[:, :, None] * dv[:, None, :])  # (b, K, 3)
-        c = (self.P_now[None] + t[:, None, None] * self.V_now[None]
-             + (0.5 * t * t)[:, None, None] * self.A[None])  # eq. (2), (K, n, 3)
-        gap = x[:, :, None, :] - c[None]  # (b, K, n, 3)
-        clear = np.sqrt(np.einsum("bknj,bknj->bkn", gap, gap)) - self.R  # (b, K, n)
+        # |b + ramp dv|^2 = |b|^2 + 2 ramp (b . dv) + ramp^2 |dv|^2, (m, K, n)
+        bd = np.matmul(b, dv.T).transpose(2, 0, 1)  # (m, K, n)
+        bd *= 2.0 * ramp[:, :, None]
+        bd += bb[None]
+        bd += (ramp * ramp * dvv[:, None])[:, :, None]
+        clear = np.sqrt(np.maximum(bd, 0.0)) - self.R  # (m, K, n)
         clear = np.where((t[None, :] <= horizon[:, None])[:, :, None], clear, np.inf)
         return clear.min(axis=(1, 2))
 
