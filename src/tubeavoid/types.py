@@ -5,6 +5,7 @@ All vectors are in the NED world frame (x north, y east, z down), SI units.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,6 +93,14 @@ class GuidanceDecision:
     chosen_index : int or None
         Row of ``candidates`` that became the aiming point (None when there is
         no threat or the aiming point is not a candidate, e.g. "escape").
+    candidate_verdict : callable or None
+        For logs and replays: ``candidate_verdict(rows)`` -> bool array, True
+        for each of ``candidates[rows]`` that passes the law's own pruning
+        check with this decision's inputs (the tube: the flight check of eqs.
+        12-14, evaluated on demand; the cone: its short-term pruning, already
+        evaluated). None when the law does not offer it or ran no check
+        ("escape"). Calling it never changes the decision; it is not part of
+        equality or the repr.
     """
 
     avoid: bool
@@ -104,6 +113,9 @@ class GuidanceDecision:
     source_index: int | None = None
     fallback: str | None = None
     chosen_index: int | None = None
+    candidate_verdict: Callable[[np.ndarray], np.ndarray] | None = field(
+        default=None, compare=False, repr=False
+    )
 
 
 @dataclass(frozen=True)

@@ -88,6 +88,7 @@ from tubeavoid.guidance.prediction import (
 )
 from tubeavoid.guidance.selection import (
     CLEARANCE_TIE_M,
+    MaskVerdict,
     escape_point,
     orthonormal_basis,
     ranking_keys,
@@ -422,6 +423,7 @@ def _cone(
         source_index=int(source[chosen]),
         fallback=fallback,
         chosen_index=chosen,
+        candidate_verdict=MaskVerdict(kept),
         **common,
     )
 

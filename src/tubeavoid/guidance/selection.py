@@ -47,6 +47,8 @@ __all__ = [
     "path_clearances",
     "SelectionResult",
     "first_passing",
+    "CheckVerdict",
+    "MaskVerdict",
     "escape_point",
     "CLEARANCE_TIE_M",
 ]
@@ -536,6 +538,46 @@ def first_passing(
     ties = seen[bound[seen] >= top - CLEARANCE_TIE_M]
     best = int(ties[np.argmin(keys[ties])])
     return SelectionResult(best, False, n, float(bound[best]))
+
+
+class CheckVerdict:
+    """Pruning verdicts of a :class:`FlightChecker`, evaluated on demand.
+
+    ``verdict(rows)`` is ``checker.clearance(rows) > 0``: the very test by
+    which :func:`first_passing` accepts a candidate, for any candidates, also
+    those the lazy walk never reached. As there, the screen goes first (a
+    bound <= 0 is a true rejection) and only its survivors get the exact
+    check. For :attr:`GuidanceDecision.candidate_verdict
+    <tubeavoid.types.GuidanceDecision>` (logs and replays); the decision does
+    not depend on it.
+    """
+
+    __slots__ = ("_checker",)
+
+    def __init__(self, checker: FlightChecker) -> None:
+        self._checker = checker
+
+    def __call__(self, rows: np.ndarray) -> np.ndarray:
+        """Bool array: True where candidate ``rows[i]`` passes the check."""
+        idx = np.asarray(rows, dtype=np.intp).reshape(-1)
+        passed = self._checker.screen(idx) > 0.0
+        alive = np.flatnonzero(passed)
+        if alive.size:
+            passed[alive] = self._checker.clearance(idx[alive]) > 0.0
+        return passed
+
+
+class MaskVerdict:
+    """Pruning verdicts already computed for every candidate (``kept`` mask)."""
+
+    __slots__ = ("_kept",)
+
+    def __init__(self, kept: np.ndarray) -> None:
+        self._kept = np.asarray(kept, dtype=bool)
+
+    def __call__(self, rows: np.ndarray) -> np.ndarray:
+        """Bool array: ``kept[rows]``."""
+        return self._kept[np.asarray(rows, dtype=np.intp).reshape(-1)]
 
 
 def escape_point(

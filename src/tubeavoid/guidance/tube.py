@@ -89,6 +89,7 @@ from tubeavoid.guidance.prediction import (
     screen_threats,
 )
 from tubeavoid.guidance.selection import (
+    CheckVerdict,
     FlightChecker,
     basis_components,
     escape_point,
@@ -411,6 +412,7 @@ def tube_aiming_point(
     keys = ranking_keys(d_s, D_S_QUANTUM_M)
     checker = FlightChecker(r, cand, P, V, A, R, prm.speed_mps, prm.detect_step, source)
     res = first_passing(keys, checker)
+    common["candidate_verdict"] = CheckVerdict(checker)  # for logs only
     chosen = int(res.index)
     if not res.passed:
         fallback = "max_clearance"

@@ -37,7 +37,7 @@ from tubeavoid.types import GuidanceDecision, Scan
 from tubeavoid.vehicle.model import Hexacopter
 from tubeavoid.world.lidar import lidar_scan
 
-__all__ = ["ALGORITHMS", "simulate"]
+__all__ = ["ALGORITHMS", "CANDIDATES_PER_DECISION", "candidate_rows", "simulate"]
 
 
 def _clutter(
@@ -57,6 +57,7 @@ def simulate(
     progress: Callable[[float], None] | None = None,
     *,
     perception: bool = True,
+    log_candidates: int | None = None,
 ) -> RunResult:
     """Fly one scenario closed loop and log everything.
 
@@ -79,6 +80,14 @@ def simulate(
         tracks), flies the world and the LiDAR alone: scans and their
         per-obstacle point counts (hence ``first_detected_s``) are logged, the
         track log stays empty.
+    log_candidates : int, optional
+        At most this many candidates logged per avoidance decision, each with
+        its verdict (kept or pruned by the law's own pruning check), for
+        replays; default :data:`CANDIDATES_PER_DECISION`, 0 logs none. When a
+        decision has more, every ``ceil(N / (log_candidates - 1))``-th one in
+        generation order is logged, plus the chosen one. Only laws whose
+        decisions carry ``candidate_verdict`` (tube, cone) are logged. The
+        verdicts are computed after the decision and do not change it.
 
     Returns
     -------
@@ -88,6 +97,9 @@ def simulate(
     """
     wall0 = time.perf_counter()
     params = scenario.params
+    cand_cap = CANDIDATES_PER_DECISION if log_candidates is None else int(log_candidates)
+    if cand_cap < 0 or cand_cap == 1:
+        raise ValueError(f"log_candidates must be 0 or at least 2, got {log_candidates}")
     avoider = Avoider(params, algorithm)  # raises on an unknown name
     guided = avoider.law.binder is not None
     if not perception and guided:
@@ -125,6 +137,7 @@ def simulate(
     tr_rows: list[tuple] = []
     dec_rows: list[tuple] = []
     est_rows: list[tuple] = []
+    cand_rows: list[tuple] = []  # per decision: (rows, points, kept)
     pending: deque[tuple[int, int, Scan]] = deque()  # (delivery tick, scan tick, scan)
 
     xl = hexa.hover_state(np.asarray(scenario.uav_position, float)).tolist()
@@ -212,6 +225,7 @@ def simulate(
                     for e, tid in zip(out.estimates, out.track_ids, strict=True):
                         est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
                     dec_rows.append(_decision_row(t, pos, vel, out.decision, out.track_ids))
+                    cand_rows.append(_candidate_log(out.decision, cand_cap))
             else:
                 setpoint = goal
             if not np.isfinite(setpoint).all():
@@ -265,9 +279,15 @@ def simulate(
         **_track_arrays(tr_rows),
         **_decision_arrays(dec_rows),
         **_estimate_arrays(est_rows),
+        **_candidate_arrays(cand_rows),
         meta={"source": scenario.source, "n_ticks": n},
     )
 
+
+CANDIDATES_PER_DECISION = 400
+"""Candidates logged per avoidance decision (the tube makes about 9,600 per
+threatening obstacle; 400 rows of 3 floats, a flag and an index: 14 kB a
+decision, and a replay draws at most 400)."""
 
 _FEW_OBSTACLES = 16
 """Up to this many obstacles the per-tick collision test runs on floats; above
@@ -411,4 +431,54 @@ def _estimate_arrays(rows: list[tuple]) -> dict[str, np.ndarray]:
         "est_velocity": np.array([r[3] for r in rows], dtype=float).reshape(e, 3),
         "est_acceleration": np.array([r[4] for r in rows], dtype=float).reshape(e, 3),
         "est_radius": np.array([r[5] for r in rows], dtype=float),
+    }
+
+
+def candidate_rows(n: int, chosen: int | None, cap: int) -> np.ndarray:
+    """Rows of a decision's ``n`` candidates that are logged: at most ``cap``.
+
+    All of them when ``n <= cap``; else every ``ceil(n / (cap - 1))``-th in
+    generation order (which spreads them over every circle of every
+    obstacle), plus ``chosen`` (the aiming point's row) when it is not among
+    them. Sorted, unique.
+    """
+    if cap <= 0 or n == 0:
+        return np.zeros(0, dtype=int)
+    if n <= cap:
+        return np.arange(n)
+    rows = np.arange(0, n, math.ceil(n / (cap - 1)))
+    if chosen is not None and 0 <= chosen < n:
+        rows = np.union1d(rows, [chosen])
+    return rows
+
+
+def _candidate_log(decision: GuidanceDecision | None, cap: int) -> tuple:
+    """Logged candidate rows, points (NED, m) and verdicts of one decision."""
+    empty = (np.zeros(0, dtype=int), np.zeros((0, 3)), np.zeros(0, dtype=bool))
+    if decision is None or not decision.avoid or decision.candidate_verdict is None:
+        return empty
+    cand = np.asarray(decision.candidates, dtype=float).reshape(-1, 3)
+    rows = candidate_rows(cand.shape[0], decision.chosen_index, cap)
+    if rows.size == 0:
+        return empty
+    kept = np.asarray(decision.candidate_verdict(rows), dtype=bool).reshape(rows.size)
+    return rows, cand[rows], kept
+
+
+def _candidate_arrays(rows: list[tuple]) -> dict[str, np.ndarray]:
+    """Offsets (G + 1,) and the concatenated rows, points and verdicts."""
+    offsets = np.zeros(len(rows) + 1, dtype=int)
+    offsets[1:] = np.cumsum([r[0].size for r in rows], dtype=int)
+    if offsets[-1] == 0:
+        return {
+            "dec_cand_offsets": offsets,
+            "dec_cand_index": np.zeros(0, dtype=int),
+            "dec_cand_points": np.zeros((0, 3)),
+            "dec_cand_kept": np.zeros(0, dtype=bool),
+        }
+    return {
+        "dec_cand_offsets": offsets,
+        "dec_cand_index": np.concatenate([r[0] for r in rows]).astype(int),
+        "dec_cand_points": np.concatenate([r[1] for r in rows]).reshape(-1, 3),
+        "dec_cand_kept": np.concatenate([r[2] for r in rows]).astype(bool),
     }

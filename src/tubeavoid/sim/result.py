@@ -45,11 +45,16 @@ class RunResult:
     Per estimate given to guidance (E): ``est_dec`` (index into decisions),
     ``est_track_id``, ``est_position``, ``est_velocity``, ``est_acceleration``,
     ``est_radius``.
-    Candidates per decision (optional, empty when the loop did not log them):
-    ``dec_cand_offsets`` (G + 1,) int, decision ``g`` owns rows
-    ``dec_cand_offsets[g]:dec_cand_offsets[g + 1]`` of ``dec_cand_points``
-    (C, 3) every candidate before pruning (NED, m) and ``dec_cand_kept`` (C,)
-    bool, True for a candidate that passed the pruning check.
+    Candidates per decision (logged by :func:`tubeavoid.sim.simulate` for laws
+    whose decisions carry verdicts, the tube and the cone; empty arrays in
+    files written before): ``dec_cand_offsets`` (G + 1,) int, decision ``g``
+    owns rows ``dec_cand_offsets[g]:dec_cand_offsets[g + 1]`` of
+    ``dec_cand_points`` (C, 3) candidates before pruning (NED, m),
+    ``dec_cand_index`` (C,) int their rows in the decision's full candidate
+    list (of ``dec_n_candidates[g]``; at most ``log_candidates`` per
+    decision, every k-th plus the chosen one, see
+    :func:`tubeavoid.sim.loop.candidate_rows`) and ``dec_cand_kept`` (C,)
+    bool, True for a candidate that passes the law's pruning check.
     """
 
     scenario: str
@@ -103,6 +108,7 @@ class RunResult:
     est_radius: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     dec_cand_offsets: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    dec_cand_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     dec_cand_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     dec_cand_kept: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
