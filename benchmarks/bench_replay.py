@@ -1,6 +1,9 @@
 """Replay size and speed: a Sim II replay's HTML size, write time, and open time in Chromium.
 
-Flies the scenario, writes its replay, then opens it in headless Chromium
+Flies the scenario (and prints what logging the candidates of each avoidance
+decision costs the simulation: the same run with ``log_candidates=0``, best of
+``--repeat``), writes its replay (printing which plotly.js bundle it inlines),
+then opens it in headless Chromium
 (DevTools pipe, software WebGL) and prints: the file size; the time from the
 navigation to the page reporting ready (plot drawn, frames added, slider at
 the first frame), cold (a fresh browser and profile each time) and warm (the
@@ -10,8 +13,8 @@ of one frame step (slider move: 3-D redraw). The machine's load average and
 the CPU time the browser used during each cold open are printed too: on a
 shared machine the wall times scale with the CPU left over.
 
-    python benchmarks/bench_replay.py [--scenario sim2] [--algorithm tube] [--repeat 3]
-                                      [--screenshots docs/figures]
+    nice -n 10 python benchmarks/bench_replay.py [--scenario sim2] [--algorithm tube]
+                                                 [--repeat 3] [--screenshots docs/figures]
 
 ``--screenshots DIR`` also writes ``replay_<scenario>_min_separation.png``
 (the frame nearest the run's minimum separation) and
@@ -31,7 +34,7 @@ from pathlib import Path
 from tubeavoid.scenario import load_scenario
 from tubeavoid.sim import simulate
 from tubeavoid.viz.browser import Browser, chromium_path, file_url
-from tubeavoid.viz.replay import write_replay
+from tubeavoid.viz.replay import plotly_bundle, write_replay
 
 READY = "window.__replayStatus && window.__replayStatus.ready"
 
@@ -49,6 +52,16 @@ def main() -> None:
 
     scen = load_scenario(args.scenario)
     result = simulate(scen, args.algorithm)
+    with_log, without = [], []
+    for _ in range(args.repeat):
+        for cap, out in ((None, with_log), (0, without)):
+            t0 = time.perf_counter()
+            simulate(scen, args.algorithm, log_candidates=cap)
+            out.append(time.perf_counter() - t0)
+    n_avoid = int(result.dec_avoid.sum())
+    print(f"simulation {min(with_log):.3f} s with the candidate log, {min(without):.3f} s "
+          f"without (best of {args.repeat}): {len(result.dec_cand_points)} candidates logged "
+          f"over {n_avoid} avoidance decisions, {result.dec_cand_points.nbytes / 1e3:.0f} kB")
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(args.keep) if args.keep else Path(tmp) / "replay.html"
         t0 = time.perf_counter()
@@ -56,8 +69,10 @@ def main() -> None:
         write_s = time.perf_counter() - t0
         print(f"{args.scenario}/{args.algorithm}: {result.t[-1]:.2f} s simulated, "
               f"{info.n_frames} frames, {info.n_traces} traces")
+        bundle, bundle_name = plotly_bundle()
         print(f"replay: {info.size_bytes / 1e6:.2f} MB written in {write_s:.2f} s "
-              f"({info.scans_matching}/{info.scans_checked} regenerated scans match the log)")
+              f"({info.scans_matching}/{info.scans_checked} regenerated scans match the log); "
+              f"{bundle_name}, {len(bundle) / 1e6:.2f} MB of it")
         if chromium_path() is None:
             print("no chromium on PATH: open times not measured")
             return

@@ -95,7 +95,7 @@ def test_page_renders_without_console_errors(opened):
 
 def test_plot_holds_the_frames_and_traces(opened):
     info, built = opened["info"], opened["built"]
-    assert info.n_frames == 71 and info.n_traces == 26  # 7 s at 10 Hz; 17 + 3 per obstacle
+    assert info.n_frames == 71 and info.n_traces == 22  # 7 s at 10 Hz; 19 + 1 per obstacle
     for f, status in opened["status"].items():
         assert status["n_frames"] == info.n_frames
         assert status["n_traces"] == info.n_traces

@@ -45,6 +45,15 @@ def _pts(d: dict) -> np.ndarray:
     return np.column_stack([d["x"], d["y"], d["z"]]).astype(float)
 
 
+RS = "r_s spheres (grey: no track)"
+
+
+def _sphere_block(d: dict, n: int) -> np.ndarray:
+    """Vertices of the n-th drawn obstacle in a merged sphere mesh."""
+    nv = len(rp.unit_sphere()[0])
+    return _pts(d)[n * nv:(n + 1) * nv]
+
+
 # ----------------------------------------------------------------- helpers
 def test_unit_sphere_is_a_closed_outward_mesh():
     v, f = rp.unit_sphere(16, 9)
@@ -116,10 +125,19 @@ def test_figure_counts_and_static_geometry(sim2, built):
     _, result = sim2
     fig = built["figure"]
     n_obs = len(result.radii)
-    assert len(fig["data"]) == 17 + 3 * n_obs == len(built["names"])
+    assert len(fig["data"]) == 19 + n_obs == len(built["names"])  # a curve per obstacle
     steps = fig["layout"]["sliders"][0]["steps"]
     assert len(fig["frames"]) == len(rp.replay_ticks(result)) == len(steps)
-    assert len(built["animated"]) == 8 + 2 * n_obs
+    assert len(built["animated"]) == 10
+    # the spheres: one mesh of every true sphere, one of every r_s sphere
+    verts, faces = rp.unit_sphere()
+    for name in ("obstacles", RS):
+        mesh = fig["data"][_trace(built, name)]
+        assert mesh["type"] == "mesh3d" and len(mesh["i"]) == n_obs * len(faces)
+        assert max(mesh["i"] + mesh["j"] + mesh["k"]) == n_obs * len(verts) - 1
+    # one 3-D tick step on the three axes
+    scene = fig["layout"]["scene"]
+    assert len({scene[a]["dtick"] for a in ("xaxis", "yaxis", "zaxis")}) == 1
     for frame in fig["frames"]:
         assert frame["traces"] == list(built["animated"])
         assert len(frame["data"]) == len(frame["traces"])
@@ -144,7 +162,7 @@ def test_frames_draw_the_logged_state(sim2, built):
         uav = _pts(_frame_trace(built, f, "vehicle"))[0]
         np.testing.assert_allclose(uav, result.position[k] * UP, atol=0.006)
         for j, r in enumerate(result.radii):
-            sphere = _pts(_frame_trace(built, f, f"obstacle {j + 1}"))
+            sphere = _sphere_block(_frame_trace(built, f, "obstacles"), j)
             assert sphere.shape == verts.shape
             c = result.obstacle_centers[k, j] * UP
             np.testing.assert_allclose(np.linalg.norm(sphere - c, axis=1), r, atol=0.01)
@@ -167,19 +185,23 @@ def test_rs_sphere_follows_the_track_estimate(sim2, built):
         mine = rows[(result.track_truth_index[rows] == j) & result.track_usable[rows]]
         assert mine.size, f"obstacle {j} has a usable track at {t} s"
         r = mine[np.argmin(result.track_id[mine])]
-        rs = _frame_trace(built, f, f"r_s {j + 1}")
-        sphere = _pts(rs)
+        rs = _frame_trace(built, f, RS)
+        sphere = _sphere_block(rs, j)
         centre = result.track_x[r, 0:3] * UP
         expected = result.track_radius[r] + result.safety_margin_m
         np.testing.assert_allclose(np.linalg.norm(sphere - centre, axis=1), expected, atol=0.01)
-        assert f"track {int(result.track_id[r])}" in rs["hovertext"]
+        assert f"obstacle {j + 1}: r_s = {expected:.2f} m from track {int(result.track_id[r])}" \
+            in rs["hovertext"]
+        nv = len(sphere)
+        assert set(rs["intensity"][j * nv:(j + 1) * nv]) == {j}  # the obstacle's colour
     est = _pts(_frame_trace(built, f, "track estimates"))
     np.testing.assert_allclose(est, np.round(result.track_x[rows, 0:3] * UP, 2), atol=1e-9)
     # before any track: r_s is the true sphere inflated by the margin
-    rs0 = _pts(_frame_trace(built, 0, "r_s 1"))
+    rs0 = _frame_trace(built, 0, RS)
     c0 = result.obstacle_centers[0, 0] * UP
-    np.testing.assert_allclose(np.linalg.norm(rs0 - c0, axis=1),
+    np.testing.assert_allclose(np.linalg.norm(_sphere_block(rs0, 0) - c0, axis=1),
                                result.radii[0] + result.safety_margin_m, atol=0.01)
+    assert set(rs0["intensity"]) == {len(result.radii)}  # grey: drawn from the truth
 
 
 def test_event_markers_are_the_extracted_events(sim2, built):
@@ -249,7 +271,7 @@ def test_candidates_drawn_kept_and_pruned(sim2, tmp_path):
             np.testing.assert_allclose(kept, [a, a + [0, 1, 0]], atol=0.006)
             np.testing.assert_allclose(pruned, [a + [0, 0, 1]], atol=0.006)  # -z is up
             title = b["figure"]["frames"][f]["layout"]["title"]["text"]
-            assert "(3 drawn, 1 of them pruned)" in title
+            assert "(3 logged: 2 kept, 1 pruned; 3 drawn, 1 of them pruned)" in title
             n_avoid += 1
         else:
             assert len(kept) == len(pruned) == 0
@@ -281,10 +303,36 @@ def test_thousands_of_candidates_are_thinned(sim2, tmp_path):
     assert len(kept) + len(pruned) <= 400 and len(kept) >= 200
 
 
-def test_runs_without_candidates_and_rejects_bad_offsets(sim2, tmp_path, built):
+def test_logged_candidates_are_drawn(sim2, built):
+    """The run's own candidates (logged by the loop): the drawn ones are logged ones with
+    their verdicts, and the aiming point is a kept one."""
     _, result = sim2
-    assert result.dec_cand_offsets.size == 0
-    assert "Candidates were not logged" in built["note"]
+    assert len(result.dec_cand_points) > 0 and "Candidates: those the run logged" in built["note"]
+    ticks = rp.replay_ticks(result)
+    seen = 0
+    for f, k in enumerate(ticks):
+        g = int(np.searchsorted(result.dec_t, result.t[k] + 1e-9)) - 1
+        if g < 0 or not result.dec_avoid[g] or result.dec_fallback[g]:
+            continue
+        pts, kept = rp.decision_candidates(result, g)
+        drawn_kept = _pts(_frame_trace(built, f, "candidates kept"))
+        drawn_pruned = _pts(_frame_trace(built, f, "candidates pruned"))
+        for drawn, flag in ((drawn_kept, True), (drawn_pruned, False)):
+            logged = np.round(pts[kept == flag] * UP, 2)
+            assert all(np.any(np.all(np.isclose(logged, p, atol=1e-9), axis=1)) for p in drawn)
+        aim = np.round(result.dec_aiming[g] * UP, 2)
+        assert np.any(np.all(np.isclose(drawn_kept, aim, atol=1e-9), axis=1))
+        seen += 1
+    assert seen > 5
+
+
+def test_runs_without_candidates_and_rejects_bad_offsets(sim2, tmp_path):
+    scen, result = sim2
+    bare = dataclasses.replace(result, dec_cand_offsets=np.zeros(0, dtype=int),
+                               dec_cand_index=np.zeros(0, dtype=int),
+                               dec_cand_points=np.zeros((0, 3)),
+                               dec_cand_kept=np.zeros(0, dtype=bool))
+    assert "Candidates were not logged" in rp.build_replay(bare, lidar=scen.params.sensor)["note"]
     # a file written before the fields existed loads with them empty
     path = result.save(tmp_path / "r.npz")
     with np.load(path) as d:
@@ -305,8 +353,10 @@ def test_page_is_self_contained(sim2, tmp_path):
                            frame_rate_hz=5.0, title="a </script> title")
     html = info.path.read_text(encoding="utf-8")
     assert info.size_bytes == info.path.stat().st_size < 15e6
-    assert info.n_frames == 36 and info.n_traces == 26
-    assert re.search(r"plotly\.js v\d", html)  # the bundle is inlined
+    assert info.n_frames == 36 and info.n_traces == 22
+    assert re.search(r"plotly\.js [^\n]*v\d", html)  # the bundle is inlined
+    bundle, name = rp.plotly_bundle()
+    assert bundle in html and ("partial" in name) == rp.PLOTLY_GL3D_BUNDLE.is_file()
     assert not re.search(r"<script[^>]+src=|<link[^>]+href=", html)  # nothing to fetch
     assert html.count("</script>") == 3  # hook, bundle, replay: no name ended a block
     assert "a &lt;/script&gt; title" in html and 'id="replay-status"' in html
@@ -317,7 +367,7 @@ def test_plotly_accepts_the_figure(sim2):
     scen, result = sim2
     b = rp.build_replay(result, lidar=scen.params.sensor, frame_rate_hz=1.0)
     fig = go.Figure(b["figure"])  # validates every property name and value
-    assert len(fig.frames) == 8 and len(fig.data) == 26
+    assert len(fig.frames) == 8 and len(fig.data) == 22
 
 
 def test_view_command_writes_the_page(sim2, tmp_path):
@@ -328,7 +378,7 @@ def test_view_command_writes_the_page(sim2, tmp_path):
     npz = result.save(tmp_path / "run.npz")
     res = CliRunner().invoke(view, [str(npz), "--frame-rate", "2"])
     assert res.exit_code == 0, res.output
-    assert (tmp_path / "run.html").stat().st_size > 4e6
+    assert (tmp_path / "run.html").stat().st_size > 1.5e6  # plotly.js inlined
     assert "15 frames" in res.output and "regenerated scans match" in res.output
     missing = CliRunner().invoke(view, [str(tmp_path / "nope.npz")])
     assert missing.exit_code == 2 and "no run file" in missing.output

@@ -1,17 +1,19 @@
 """Interactive 3-D replay of a run: one self-contained HTML file (plotly, offline).
 
-The page holds plotly.js inlined (no network, no server) and one plotly figure
-with two panels:
+The page holds plotly.js inlined (no network, no server: plotly's gl3d partial
+bundle vendored in ``viz/vendor``, else the ``plotly`` package's full bundle,
+see :func:`plotly_bundle`) and one plotly figure with two panels:
 
 - a 3-D scene in the NED world frame drawn with the altitude ``-z`` up
   (display axes: north ``x``, east ``y`` drawn reversed so that the view is
-  not mirrored, altitude ``-z``; metres, equal scale): the vehicle's path and
-  its position now, each obstacle's true sphere and its ``r_s`` sphere
-  (radius + safety margin; centred on the track estimate with the estimated
-  radius when a track of that obstacle is live, else on the truth, drawn
-  fainter), the track estimates, the current scan's LiDAR points, the
-  candidates of the current guidance decision (kept and pruned, when the run
-  logged them) and its aiming point, and the goal;
+  not mirrored, altitude ``-z``; metres, equal scale, one tick step on the
+  three axes): the vehicle's path and its position now, each obstacle's true
+  sphere and its ``r_s`` sphere (radius + safety margin; centred on the track
+  estimate with the estimated radius when a track of that obstacle is live,
+  else on the truth and drawn grey), the track estimates (black: usable,
+  grey: not yet), the current scan's LiDAR points, the candidates of the
+  current guidance decision (kept and pruned, as logged by the run) and its
+  aiming point, and the goal;
 - the separation (vehicle centre to obstacle surface) against time with a
   cursor at the current time, the safety margin and body radius lines, and
   the event markers of :func:`tubeavoid.sim.events.extract_events` (the same
@@ -36,14 +38,30 @@ Decimation (what a frame holds):
   points per scan: every ``ceil(n / max_scan_points)``-th point in ray order,
   which keeps the angular coverage;
 - spheres: a latitude/longitude mesh of ``SPHERE_LON x SPHERE_LAT`` cells;
-  coordinates are rounded to 1 cm;
-- candidates (when the run logged them): at most ``max_candidates`` per
-  decision, the pruned ones up to half of that and the kept ones filling the
-  rest, each group thinned to every k-th in logged order;
+  coordinates are rounded to 1 cm. All true spheres are one mesh trace and
+  all ``r_s`` spheres another (the colour of each obstacle's block of
+  vertices set by an integer intensity), so that the page builds two WebGL
+  meshes whatever the number of obstacles;
+- candidates: the run logs at most
+  :data:`tubeavoid.sim.loop.CANDIDATES_PER_DECISION` (400) per decision,
+  every k-th in generation order plus the chosen one, each with the law's own
+  pruning verdict (tube and cone; :func:`tubeavoid.sim.simulate`); of those,
+  at most ``max_candidates`` are drawn per decision, the pruned ones up to
+  half of that and the kept ones filling the rest, each group thinned to
+  every k-th in logged order;
 - obstacles: all of them up to ``max_obstacles``, else the ``max_obstacles``
   with the smallest minimum separation (scenario order kept);
 - the separation curves: at most about 2000 samples per obstacle, the tick of
   each minimum kept.
+
+Size and speed (``benchmarks/bench_replay.py``): a Sim II replay (10.3 s, 105
+frames, 22 traces) is about 3.9 MB; what its cold open costs in headless
+Chromium (software WebGL) is plotly.js's parse (the partial bundle takes about
+40 % of the full one's time), the scene's WebGL set-up (shader programs, and the
+3-D tick labels and axis titles, which plotly turns into triangles one distinct
+string at a time) and the legends; the frames themselves (JSON, 2 MB) parse in
+tens of milliseconds. Hence the two sphere meshes, the shared tick step and a
+single marker symbol (each 3-D marker symbol is also a glyph to triangulate).
 
 The page reads ``#frame=N`` from its URL at load and starts at frame ``N``. It
 records uncaught errors and ``console.error``/``console.warn`` calls, and
@@ -89,6 +107,8 @@ __all__ = [
     "replay_html",
     "write_replay",
     "write_index_html",
+    "plotly_bundle",
+    "PLOTLY_GL3D_BUNDLE",
 ]
 
 FRAME_RATE_HZ = 10.0
@@ -384,7 +404,7 @@ def _last_at_or_before(times: np.ndarray, t: float) -> int:
 
 
 def _rs_sphere(result: RunResult, j: int, k: int, step: int, rows: np.ndarray) -> tuple:
-    """Centre (NED), radius, opacity and label of obstacle j's r_s sphere at tick k."""
+    """Centre (NED), radius, from a track (bool) and label of obstacle j's r_s sphere at tick k."""
     margin = result.safety_margin_m
     if step >= 0 and rows.size:
         mine = rows[result.track_truth_index[rows] == j]
@@ -394,14 +414,14 @@ def _rs_sphere(result: RunResult, j: int, k: int, step: int, rows: np.ndarray) -
             r = pick[np.argmin(result.track_id[pick])]
             rad = float(result.track_radius[r]) + margin
             state = "usable" if result.track_usable[r] else "not yet usable"
-            return (result.track_x[r, 0:3], rad, 0.13,
+            return (result.track_x[r, 0:3], rad, True,
                     f"r_s = {rad:.2f} m from track {int(result.track_id[r])} ({state})")
     rad = float(result.radii[j]) + margin
-    return (result.obstacle_centers[k, j], rad, 0.05, f"r_s = {rad:.2f} m from truth (no track)")
+    return (result.obstacle_centers[k, j], rad, False, f"r_s = {rad:.2f} m from truth (no track)")
 
 
 def _status_line(result: RunResult, t: float, k: int, step: int, g: int,
-                 n_cand: int, n_pruned: int) -> str:
+                 kept: np.ndarray, n_cand: int, n_pruned: int) -> str:
     parts = [f"<b>{result.scenario} / {result.algorithm}</b>", f"t = {t:.2f} s"]
     if result.separation.shape[1]:
         parts.append(f"separation {float(result.separation[k].min()):.2f} m")
@@ -415,9 +435,12 @@ def _status_line(result: RunResult, t: float, k: int, step: int, g: int,
             if fb:
                 what += f", fallback {fb}"
             n_all = int(result.dec_n_candidates[g])
-            what += f", {n_all} candidates, {int(result.dec_n_pruned[g])} pruned"
-            if n_cand:
-                what += f" ({n_cand} drawn, {n_pruned} of them pruned)"
+            what += (f", {n_all} candidates, {int(result.dec_n_pruned[g])} rejected before "
+                     "the chosen one")
+            if kept.size:
+                n_kept = int(np.count_nonzero(kept))
+                what += (f" ({kept.size} logged: {n_kept} kept, {kept.size - n_kept} pruned; "
+                         f"{n_cand} drawn, {n_pruned} of them pruned)")
             parts.append(what)
         else:
             parts.append("flying to the goal")
@@ -523,8 +546,7 @@ def build_replay(
          **_xyz(obs_path_arr), "line": {"color": "#999999", "width": 2, "dash": "dot"},
          "hoverinfo": "skip", "connectgaps": False})
     add({"type": "scatter3d", "name": "goal", "mode": "markers", **_xyz(result.goal),
-         "marker": {"symbol": "diamond", "size": 7, "color": "gold",
-                    "line": {"color": "black", "width": 1}},
+         "marker": {"size": 8, "color": "gold", "line": {"color": "black", "width": 1}},
          "hovertemplate": "goal<extra></extra>"})
 
     i_flown = add({"type": "scatter3d", "name": "flown path", "mode": "lines",
@@ -534,38 +556,45 @@ def build_replay(
                  "marker": {"size": 7, "color": uav_color, "line": {"color": "white", "width": 1}},
                  "hovertemplate": "vehicle %{text}<extra></extra>", "text": [""],
                  "legendgroup": "uav", **_xyz(pos[:1])}, dynamic=True)
-    mesh = {"type": "mesh3d", "i": faces[:, 0].tolist(), "j": faces[:, 1].tolist(),
-            "k": faces[:, 2].tolist(), "flatshading": False, "showscale": False,
+    # All spheres of one kind in one mesh (one WebGL object: the page opens faster and a
+    # frame step redraws less); each obstacle's vertices are one block of len(verts) rows,
+    # coloured through an integer intensity: obstacle n of `shown` -> n, no track -> grey.
+    n_show, n_v = len(shown), len(verts)
+    all_faces = (faces[None, :, :] + (np.arange(n_show) * n_v)[:, None, None]).reshape(-1, 3)
+    colors = [OBSTACLE_COLORS[int(j) % len(OBSTACLE_COLORS)] for j in shown] + ["#8c8c8c"]
+    top = max(n_show, 1)
+    scale = [[n / top, c] for n, c in enumerate(colors[: top + 1])]
+    mesh = {"type": "mesh3d", "i": all_faces[:, 0].tolist(), "j": all_faces[:, 1].tolist(),
+            "k": all_faces[:, 2].tolist(), "flatshading": False, "showscale": False,
+            "colorscale": scale, "cmin": 0, "cmax": top, "intensitymode": "vertex",
             "lighting": {"ambient": 0.6, "diffuse": 0.6, "specular": 0.1},
-            "hoverinfo": "text"}
-    i_true, i_rs = [], []
-    for j in shown:
-        color = OBSTACLE_COLORS[int(j) % len(OBSTACLE_COLORS)]
-        i_true.append(add({**mesh, "name": f"obstacle {j + 1}", "color": color, "opacity": 0.85,
-                           "showlegend": True, "legendgroup": f"obs{j}",
-                           "hovertext": f"obstacle {j + 1}: r = {result.radii[j]:.2f} m",
-                           "x": [], "y": [], "z": []}, dynamic=True))
-        i_rs.append(add({**mesh, "name": f"r_s {j + 1}", "color": color, "opacity": 0.1,
-                         "showlegend": False, "legendgroup": f"obs{j}", "hovertext": "",
-                         "x": [], "y": [], "z": []}, dynamic=True))
+            "x": [], "y": [], "z": []}
+    own = np.repeat(np.arange(n_show), n_v)
+    i_true = add({**mesh, "name": "obstacles", "opacity": 0.85, "intensity": own.tolist(),
+                  "hoverinfo": "text", "showlegend": True,
+                  "hovertext": [f"obstacle {j + 1}: r = {result.radii[j]:.2f} m"
+                                for j in shown for _ in range(n_v)]}, dynamic=True)
+    i_rs = add({**mesh, "name": "r_s spheres (grey: no track)", "opacity": 0.12,
+                "hoverinfo": "text", "hovertext": "", "intensity": own.tolist(),
+                "showlegend": True}, dynamic=True)
     i_est = add({"type": "scatter3d", "name": "track estimates", "mode": "markers",
-                 "marker": {"size": 4, "color": "black", "symbol": []},
+                 "marker": {"size": 4, "color": []},
                  "hovertemplate": "%{text}<extra></extra>", "text": [],
                  "x": [], "y": [], "z": []}, dynamic=True)
     i_pts = add({"type": "scatter3d", "name": "LiDAR points (scan)", "mode": "markers",
                  "marker": {"size": 1.6, "color": "#333333"}, "hoverinfo": "skip",
                  "x": [], "y": [], "z": []}, dynamic=True)
     i_kept = add({"type": "scatter3d", "name": "candidates kept", "mode": "markers",
-                  "marker": {"size": 3, "color": "#1a9850", "symbol": "circle"},
+                  "marker": {"size": 3, "color": "#1a9850"},
                   "hovertemplate": "candidate (kept)<extra></extra>",
                   "x": [], "y": [], "z": []}, dynamic=True)
     i_pruned = add({"type": "scatter3d", "name": "candidates pruned", "mode": "markers",
-                    "marker": {"size": 3, "color": "#d73027", "symbol": "x"},
+                    "marker": {"size": 2.5, "color": "#d73027"},
                     "hovertemplate": "candidate (pruned)<extra></extra>",
                     "x": [], "y": [], "z": []}, dynamic=True)
     i_aim = add({"type": "scatter3d", "name": "aiming point", "mode": "lines+markers",
                  "line": {"color": "black", "width": 2, "dash": "dash"},
-                 "marker": {"size": [0, 6], "color": "black", "symbol": "cross"},
+                 "marker": {"size": [0, 6], "color": "black"},
                  "hovertemplate": "aiming point<extra></extra>",
                  "x": [], "y": [], "z": []}, dynamic=True)
 
@@ -578,10 +607,11 @@ def build_replay(
     for j in shown:
         idx = np.unique(np.concatenate([np.arange(0, result.t.size, s_stride),
                                         [int(np.argmin(sep[:, j])), result.t.size - 1]]))
-        add({"type": "scatter", "name": f"separation {j + 1}", "mode": "lines",
+        # named by the obstacle: the legend of its colour in both panels
+        add({"type": "scatter", "name": f"obstacle {j + 1}", "mode": "lines",
              "x": _num(result.t[idx]), "y": _num(sep[idx, j]), **panel2d,
              "line": {"color": OBSTACLE_COLORS[int(j) % len(OBSTACLE_COLORS)], "width": 2},
-             "legendgroup": f"obs{j}", "showlegend": False,
+             "legendgroup": f"obs{j}",
              "hovertemplate": f"obstacle {j + 1}: %{{y:.2f}} m at %{{x:.2f}} s<extra></extra>"})
     t_end = float(result.t[-1])
     for label, y, color, dash in ((f"safety margin {margin:g} m", margin, "#444444", "dash"),
@@ -637,17 +667,24 @@ def build_replay(
         if step >= 0 and tracks_step.size:
             lo, hi = np.searchsorted(tracks_step, [step, step + 1])
             rows = np.arange(lo, hi)
+        true_v, rs_v, rs_col, rs_txt = [], [], [], []
         for n, j in enumerate(shown):
-            upd[i_true[n]] = _xyz(result.obstacle_centers[k, j] + result.radii[j] * verts)
-            centre, rad, opacity, label = _rs_sphere(result, int(j), k, step, rows)
-            upd[i_rs[n]] = {**_xyz(centre + rad * verts), "opacity": opacity, "hovertext": label}
+            true_v.append(result.obstacle_centers[k, j] + result.radii[j] * verts)
+            centre, rad, tracked, label = _rs_sphere(result, int(j), k, step, rows)
+            rs_v.append(centre + rad * verts)
+            rs_col.append(n if tracked else top)
+            rs_txt.append(f"obstacle {j + 1}: {label}")
+        empty = np.zeros((0, 3))
+        upd[i_true] = _xyz(np.vstack(true_v) if true_v else empty)
+        upd[i_rs] = {**_xyz(np.vstack(rs_v) if rs_v else empty), "hovertext": "<br>".join(rs_txt),
+                     "intensity": np.repeat(rs_col, n_v).tolist()}
         est_txt = [
             f"track {int(result.track_id[r])} ({'usable' if result.track_usable[r] else 'new'}), "
             f"r = {result.track_radius[r]:.2f} m, "
             f"|v| = {np.linalg.norm(result.track_x[r, 3:6]):.2f} m/s" for r in rows]
-        symbols = ["diamond" if result.track_usable[r] else "circle-open" for r in rows]
+        shade = ["black" if result.track_usable[r] else "#aaaaaa" for r in rows]
         upd[i_est] = {**_xyz(result.track_x[rows, 0:3]), "text": est_txt,
-                      "marker": {"symbol": symbols}}
+                      "marker": {"color": shade}}
         pts = scans.get(s, np.zeros((0, 3))) if s >= 0 else np.zeros((0, 3))
         upd[i_pts] = _xyz(decimate_points(pts, max_scan_points))
         cand, kept = (decision_candidates(result, g) if g >= 0
@@ -659,7 +696,7 @@ def build_replay(
         upd[i_aim] = _xyz(np.vstack([pos[k], aim])) if np.isfinite(aim).all() else _xyz(
             np.zeros((0, 3)))
         upd[i_cursor] = {"x": [t, t], "y": [y_lo, y_hi]}
-        status = _status_line(result, t, k, step, g, len(drawn_kept) + len(drawn_pruned),
+        status = _status_line(result, t, k, step, g, kept, len(drawn_kept) + len(drawn_pruned),
                               len(drawn_pruned))
         if s >= 0 and result.scan_lost[s]:
             status += " · scan lost"
@@ -674,13 +711,16 @@ def build_replay(
     lo, hi = _scene_box(result, shown, ticks)
     span = np.maximum(hi - lo, 1e-6)
     aspect = span / span.max()
+    # one tick step on the three axes (at most 5 ticks on the longest): the tick labels
+    # repeat across axes, and plotly turns each distinct 3-D label into triangles once
+    ticks3d = {"tickmode": "linear", "tick0": 0.0, "dtick": _tick_step(float(span.max()) / 4.0)}
     scene = {
         "domain": {"x": [0.0, 0.64], "y": [0.08, 1.0]},
-        "xaxis": {"title": {"text": "north x (m)"}, "range": [lo[0], hi[0]]},
+        "xaxis": {"title": {"text": "north x (m)"}, "range": [lo[0], hi[0]], **ticks3d},
         # east drawn reversed (range high to low): (north, east, altitude) is a left-handed
         # triad, and the reversal keeps the view of the world unmirrored
-        "yaxis": {"title": {"text": "east y (m)"}, "range": [hi[1], lo[1]], "nticks": 6},
-        "zaxis": {"title": {"text": "altitude −z (m)"}, "range": [lo[2], hi[2]]},
+        "yaxis": {"title": {"text": "east y (m)"}, "range": [hi[1], lo[1]], **ticks3d},
+        "zaxis": {"title": {"text": "altitude −z (m)"}, "range": [lo[2], hi[2]], **ticks3d},
         "aspectmode": "manual",
         "aspectratio": {"x": float(aspect[0]), "y": float(aspect[1]), "z": float(aspect[2])},
         # seen from the south-east and above: north to the right, altitude up
@@ -725,8 +765,10 @@ def build_replay(
         f"dropout or clutter); {matching} of {n_scans} regenerated scans match the logged "
         f"per-obstacle point counts; at most {max_scan_points} points per scan (every k-th ray). "
         f"{len(shown)} of {len(result.radii)} obstacles drawn."
-        + (f" At most {max_candidates} candidates drawn per decision."
-           if result.dec_cand_offsets.size else " Candidates were not logged by this run.")
+        + (f" Candidates: those the run logged (at most {_logged_per_decision(result)} per "
+           f"decision, every k-th plus the chosen one, with the law's own pruning verdict), "
+           f"at most {max_candidates} drawn per decision."
+           if len(result.dec_cand_points) else " Candidates were not logged by this run.")
     )
     return {
         "figure": {"data": data, "layout": layout, "frames": frames},
@@ -739,6 +781,19 @@ def build_replay(
         "title": title,
         "note": note,
     }
+
+
+def _logged_per_decision(result: RunResult) -> int:
+    off = np.asarray(result.dec_cand_offsets)
+    return int(np.diff(off).max()) if off.size > 1 else 0
+
+
+def _tick_step(at_least: float) -> float:
+    """Smallest of 1, 2, 5 x 10^n m not below ``at_least`` (m)."""
+    if not at_least > 0.0:
+        return 1.0
+    base = 10.0 ** math.floor(math.log10(at_least))
+    return next(m * base for m in (1.0, 2.0, 5.0, 10.0) if m * base >= at_least * (1 - 1e-9))
 
 
 def _step_s(times: np.ndarray) -> float:
@@ -895,12 +950,34 @@ def _js(obj: Any) -> str:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
 
 
+PLOTLY_GL3D_BUNDLE = Path(__file__).with_name("vendor") / "plotly-gl3d.min.js"
+"""plotly.js's gl3d partial bundle, vendored (see ``vendor/README.md``): scatter,
+scatter3d and mesh3d in 1.75 MB instead of the 4.8 MB full bundle."""
+
+
+def plotly_bundle() -> tuple[str, str]:
+    """The plotly.js inlined in a replay, and its name.
+
+    The vendored gl3d partial bundle (:data:`PLOTLY_GL3D_BUNDLE`) when present,
+    else the full bundle of the ``plotly`` package (``tubeavoid[view]``).
+
+    Raises
+    ------
+    ImportError
+        Neither is available.
+    """
+    if PLOTLY_GL3D_BUNDLE.is_file():
+        return PLOTLY_GL3D_BUNDLE.read_text(encoding="utf-8"), "plotly.js gl3d partial bundle"
+    from plotly.offline import get_plotlyjs
+
+    return get_plotlyjs(), "plotly.js full bundle (plotly package)"
+
+
 def replay_html(built: dict[str, Any]) -> str:
     """The self-contained page of a :func:`build_replay` result (plotly.js inlined)."""
     from html import escape
 
-    from plotly.offline import get_plotlyjs
-
+    bundle, _ = plotly_bundle()
     page = _PAGE
     for key, value in (
         ("__TITLE__", escape(built["title"])),
@@ -910,7 +987,7 @@ def replay_html(built: dict[str, Any]) -> str:
     ):
         page = page.replace(key, value)
     # last, so that nothing in the bundle is taken for a placeholder
-    return page.replace("__PLOTLYJS__", get_plotlyjs())
+    return page.replace("__PLOTLYJS__", bundle)
 
 
 def write_replay(
