@@ -6,14 +6,14 @@ see :func:`plotly_bundle`) and one plotly figure with two panels:
 
 - a 3-D scene in the NED world frame drawn with the altitude ``-z`` up
   (display axes: north ``x``, east ``y`` drawn reversed so that the view is
-  not mirrored, altitude ``-z``; metres, equal scale, one tick step on the
-  three axes): the vehicle's path and its position now, each obstacle's true
-  sphere and its ``r_s`` sphere (radius + safety margin; centred on the track
-  estimate with the estimated radius when a track of that obstacle is live,
-  else on the truth and drawn grey), the track estimates (black: usable,
-  grey: not yet), the current scan's LiDAR points, the candidates of the
-  current guidance decision (kept and pruned, as logged by the run) and its
-  aiming point, and the goal;
+  not mirrored, altitude ``-z``, titled "N (m)", "E (m)", "alt (m)"; metres,
+  equal scale, one tick step on the three axes): the vehicle's path and its
+  position now, each obstacle's true sphere and its ``r_s`` sphere (radius +
+  safety margin; centred on the track estimate with the estimated radius
+  when a track of that obstacle is live, else on the truth and drawn grey),
+  the track estimates (black: usable, grey: not yet), the current scan's
+  LiDAR points, the candidates of the current guidance decision (kept and
+  pruned, as logged by the run) and its aiming point, and the goal;
 - the separation (vehicle centre to obstacle surface) against time with a
   cursor at the current time, the safety margin and body radius lines, and
   the event markers of :func:`tubeavoid.sim.events.extract_events` (the same
@@ -59,9 +59,10 @@ frames, 22 traces) is about 3.9 MB; what its cold open costs in headless
 Chromium (software WebGL) is plotly.js's parse (the partial bundle takes about
 40 % of the full one's time), the scene's WebGL set-up (shader programs, and the
 3-D tick labels and axis titles, which plotly turns into triangles one distinct
-string at a time) and the legends; the frames themselves (JSON, 2 MB) parse in
-tens of milliseconds. Hence the two sphere meshes, the shared tick step and a
-single marker symbol (each 3-D marker symbol is also a glyph to triangulate).
+string at a time, at a cost growing with its length) and the legends; the
+frames themselves (JSON, 2 MB) parse in tens of milliseconds. Hence the two
+sphere meshes, the short axis titles, the shared tick step and a single
+marker symbol (each 3-D marker symbol is also a glyph to triangulate).
 
 The page reads ``#frame=N`` from its URL at load and starts at frame ``N``. It
 records uncaught errors and ``console.error``/``console.warn`` calls, and
@@ -716,11 +717,13 @@ def build_replay(
     ticks3d = {"tickmode": "linear", "tick0": 0.0, "dtick": _tick_step(float(span.max()) / 4.0)}
     scene = {
         "domain": {"x": [0.0, 0.64], "y": [0.08, 1.0]},
-        "xaxis": {"title": {"text": "north x (m)"}, "range": [lo[0], hi[0]], **ticks3d},
+        # short titles: each 3-D title is triangulated at load, at a cost that grows with
+        # its length (about 0.1 s for "altitude -z (m)" on a loaded 2-core machine)
+        "xaxis": {"title": {"text": "N (m)"}, "range": [lo[0], hi[0]], **ticks3d},
         # east drawn reversed (range high to low): (north, east, altitude) is a left-handed
         # triad, and the reversal keeps the view of the world unmirrored
-        "yaxis": {"title": {"text": "east y (m)"}, "range": [hi[1], lo[1]], **ticks3d},
-        "zaxis": {"title": {"text": "altitude −z (m)"}, "range": [lo[2], hi[2]], **ticks3d},
+        "yaxis": {"title": {"text": "E (m)"}, "range": [hi[1], lo[1]], **ticks3d},
+        "zaxis": {"title": {"text": "alt (m)"}, "range": [lo[2], hi[2]], **ticks3d},
         "aspectmode": "manual",
         "aspectratio": {"x": float(aspect[0]), "y": float(aspect[1]), "z": float(aspect[2])},
         # seen from the south-east and above: north to the right, altitude up
@@ -760,6 +763,8 @@ def build_replay(
     }
     n_scans = len(scans)
     note = (
+        "3-D axes in metres: N = north x, E = east y, alt = altitude −z (NED drawn with "
+        "altitude up). "
         f"Frames every {_step_s(times):.2f} s of simulated time ({len(frames)} frames). "
         f"LiDAR points regenerated noise-free from the logged positions (no range noise, "
         f"dropout or clutter); {matching} of {n_scans} regenerated scans match the logged "
