@@ -17,8 +17,10 @@ shared machine the wall times scale with the CPU left over.
                                                  [--repeat 3] [--screenshots docs/figures]
 
 ``--screenshots DIR`` also writes ``replay_<scenario>_min_separation.png``
-(the frame nearest the run's minimum separation) and
-``replay_<scenario>_after.png`` (``--after`` s later), 1400 x 800 pixels.
+(the frame nearest the run's minimum separation),
+``replay_<scenario>_after.png`` (``--after`` s later) and
+``replay_<scenario>_candidates.png`` (the last frame before the minimum
+separation whose decision has logged candidates), 1400 x 800 pixels.
 """
 
 from __future__ import annotations
@@ -112,12 +114,22 @@ def main() -> None:
 
 
 def _screenshots(result, info, url: str, folder: Path, name: str, after_s: float) -> None:
+    import numpy as np
+
     summary = result.summary()
     t_min = min(summary["obstacles"], key=lambda o: o["min_separation_m"])["min_separation_time_s"]
     times = info.frame_times
+    # the last frame before the minimum separation whose decision drew logged candidates
+    dec = np.searchsorted(result.dec_t, times + 1e-9) - 1
+    sizes = np.diff(result.dec_cand_offsets) if result.dec_cand_offsets.size else None
+    with_cand = [f for f, g in enumerate(dec)
+                 if g >= 0 and times[f] <= t_min and sizes is not None and sizes[g] > 0]
+    shots = [("min_separation", t_min), ("after", t_min + after_s)]
+    if with_cand:
+        shots.append(("candidates", float(times[with_cand[-1]])))
     folder.mkdir(parents=True, exist_ok=True)
     with Browser(1400, 800) as b:
-        for label, t in (("min_separation", t_min), ("after", t_min + after_s)):
+        for label, t in shots:
             f = int(abs(times - t).argmin())
             b.open(f"{url}#frame={f}", READY, timeout=120)
             time.sleep(0.5)  # let WebGL finish the frame

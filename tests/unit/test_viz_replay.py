@@ -271,7 +271,8 @@ def test_candidates_drawn_kept_and_pruned(sim2, tmp_path):
             np.testing.assert_allclose(kept, [a, a + [0, 1, 0]], atol=0.006)
             np.testing.assert_allclose(pruned, [a + [0, 0, 1]], atol=0.006)  # -z is up
             title = b["figure"]["frames"][f]["layout"]["title"]["text"]
-            assert "(3 logged: 2 kept, 1 pruned; 3 drawn, 1 of them pruned)" in title
+            assert "3 logged with their verdicts: 2 kept, 1 pruned; 3 drawn (1 of them pruned)" \
+                in title
             n_avoid += 1
         else:
             assert len(kept) == len(pruned) == 0

@@ -423,11 +423,13 @@ def _rs_sphere(result: RunResult, j: int, k: int, step: int, rows: np.ndarray) -
 
 def _status_line(result: RunResult, t: float, k: int, step: int, g: int,
                  kept: np.ndarray, n_cand: int, n_pruned: int) -> str:
+    """The page title at one frame: the state, and a second line on the candidates."""
     parts = [f"<b>{result.scenario} / {result.algorithm}</b>", f"t = {t:.2f} s"]
     if result.separation.shape[1]:
         parts.append(f"separation {float(result.separation[k].min()):.2f} m")
     if step >= 0 and result.step_cl_case.size:
         parts.append(str(result.step_cl_case[step]))
+    detail = []
     if g >= 0:
         if result.dec_avoid[g]:
             src = int(result.dec_source_track[g])
@@ -435,21 +437,27 @@ def _status_line(result: RunResult, t: float, k: int, step: int, g: int,
             fb = str(result.dec_fallback[g])
             if fb:
                 what += f", fallback {fb}"
+            parts.append(what)
             n_all = int(result.dec_n_candidates[g])
-            what += (f", {n_all} candidates, {int(result.dec_n_pruned[g])} rejected before "
-                     "the chosen one")
+            if src >= 0:  # the aiming point is a candidate
+                detail.append(f"{n_all} candidates, {int(result.dec_n_pruned[g])} rejected "
+                              "before the chosen one")
+            elif n_all:
+                detail.append(f"{n_all} candidates, none chosen")
             if kept.size:
                 n_kept = int(np.count_nonzero(kept))
-                what += (f" ({kept.size} logged: {n_kept} kept, {kept.size - n_kept} pruned; "
-                         f"{n_cand} drawn, {n_pruned} of them pruned)")
-            parts.append(what)
+                detail.append(f"{kept.size} logged with their verdicts: {n_kept} kept, "
+                              f"{kept.size - n_kept} pruned; {n_cand} drawn "
+                              f"({n_pruned} of them pruned)")
         else:
             parts.append("flying to the goal")
     if result.collision_time_s is not None and t >= result.collision_time_s - 1e-9:
         parts.append("<b>collision</b>")
     if result.goal_time_s is not None and t >= result.goal_time_s - 1e-9:
         parts.append("goal reached")
-    return " · ".join(parts)
+    line = " · ".join(parts)
+    return line + ("<br><span style='font-size:12px'>" + "; ".join(detail) + "</span>"
+                   if detail else "")
 
 
 def _scene_box(result: RunResult, shown: np.ndarray, ticks: np.ndarray) -> tuple:
@@ -754,7 +762,7 @@ def build_replay(
         "legend2": {"x": 0.85, "y": 0.40, "xanchor": "left", "yanchor": "top",
                     "font": {"size": 10}, "tracegroupgap": 0,
                     "title": {"text": "separation plot"}},
-        "margin": {"l": 10, "r": 20, "t": 40, "b": 10},
+        "margin": {"l": 10, "r": 20, "t": 54, "b": 10},
         "sliders": [slider],
         "annotations": annotations,
         "uirevision": "replay",
