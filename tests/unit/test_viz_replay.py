@@ -356,6 +356,16 @@ def test_page_is_self_contained(sim2, tmp_path):
     assert info.size_bytes == info.path.stat().st_size < 15e6
     assert info.n_frames == 36 and info.n_traces == 22
     assert re.search(r"plotly\.js [^\n]*v\d", html)  # the bundle is inlined
+    # the legends are HTML rows (plotly's own is off), one per listed trace, with its index
+    assert info.path and '<div id="legend">' in html
+    b = rp.build_replay(odd, lidar=scen.params.sensor, frame_rate_hz=5.0)
+    assert b["figure"]["layout"]["showlegend"] is False
+    rows = {r["label"]: r for r in b["legend"]}
+    for label in ("obstacles", "candidates kept", "candidates pruned", "aiming point",
+                  "obstacle 1", "safety margin 2 m", "min separation"):
+        i = rows[label]["traces"][0]
+        assert b["names"][i] == label and f'data-traces="{i}"' in html
+    assert "now" not in rows and rows["obstacle 1"]["group"] == "separation plot"
     bundle, name = rp.plotly_bundle()
     assert bundle in html and ("partial" in name) == rp.PLOTLY_GL3D_BUNDLE.is_file()
     assert not re.search(r"<script[^>]+src=|<link[^>]+href=", html)  # nothing to fetch

@@ -756,12 +756,9 @@ def build_replay(
                   "title": {"text": "time (s)"}},
         "yaxis": {"domain": [0.5, 1.0], "anchor": "x", "range": [y_lo, y_hi],
                   "title": {"text": "separation to surface (m)"}},
-        # two legends: the 3-D scene's traces, and the separation plot's
-        "legend": {"x": 0.67, "y": 0.40, "xanchor": "left", "yanchor": "top",
-                   "font": {"size": 10}, "tracegroupgap": 0, "title": {"text": "3-D view"}},
-        "legend2": {"x": 0.85, "y": 0.40, "xanchor": "left", "yanchor": "top",
-                    "font": {"size": 10}, "tracegroupgap": 0,
-                    "title": {"text": "separation plot"}},
+        # the legends are HTML beside the plot (see _legend_html): plotly's SVG legend
+        # measured every entry's text at load and was the costliest part of the first draw
+        "showlegend": False,
         "margin": {"l": 10, "r": 20, "t": 54, "b": 10},
         "sliders": [slider],
         "annotations": annotations,
@@ -793,7 +790,91 @@ def build_replay(
         "scans_matching": matching,
         "title": title,
         "note": note,
+        "legend": _legend_entries(data, shown),
     }
+
+
+def _legend_entries(data: list[dict], shown: np.ndarray) -> list[dict]:
+    """Legend rows: group ("3-D view" or "separation plot"), label, traces, swatch.
+
+    One row per trace that plotly would list (``showlegend`` not False); the
+    per-obstacle separation curves name the obstacle colours of both panels.
+    """
+    rows = []
+    for i, d in enumerate(data):
+        if d.get("showlegend") is False or (d["type"] == "mesh3d" and not d.get("showlegend")):
+            continue
+        group = "separation plot" if d["type"] == "scatter" else "3-D view"
+        rows.append({"group": group, "label": d["name"], "traces": [i], "swatch": _swatch(d)})
+    return rows
+
+
+def _swatch(d: dict) -> str:
+    """A 28 x 12 px SVG of how trace ``d`` is drawn (line, marker or sphere colours)."""
+    from html import escape
+
+    def svg(body: str) -> str:
+        return f'<svg width="28" height="12" viewBox="0 0 28 12">{body}</svg>'
+
+    if d["type"] == "mesh3d":
+        stops = [c for _, c in d["colorscale"]]
+        # the last stop is the grey of an r_s drawn from the truth
+        stops = stops[:1] + stops[-1:] if d["opacity"] < 0.5 else stops[:-1]
+        step = 26 / max(len(stops), 1)
+        return svg("".join(
+            f'<rect x="{1 + n * step:.1f}" y="1" width="{step:.1f}" height="10" '
+            f'fill="{escape(c)}" fill-opacity="{max(d["opacity"], 0.3):.2f}"/>'
+            for n, c in enumerate(stops)))
+    mode = d.get("mode", "")
+    body = ""
+    if "lines" in mode:
+        line = d.get("line", {})
+        dash = {"dash": "4,3", "dot": "1.5,2.5"}.get(line.get("dash", ""), "")
+        width = min(float(line.get("width", 2)), 5.0)
+        body += (f'<line x1="1" y1="6" x2="27" y2="6" stroke="{escape(line.get("color", "#444"))}"'
+                 f' stroke-width="{width:g}"' + (f' stroke-dasharray="{dash}"' if dash else "")
+                 + "/>")
+    if "markers" in mode:
+        m = d.get("marker", {})
+        color = m.get("color", "black")
+        color = color[0] if isinstance(color, list) and color else color
+        color = color if isinstance(color, str) else "black"
+        size = m.get("size", 6)
+        size = max(size) if isinstance(size, list) and size else size
+        r = max(1.5, min(float(size) / 2.0, 5.0))
+        symbol = m.get("symbol", "circle")
+        edge = m.get("line", {}).get("color")
+        stroke = f' stroke="{escape(edge)}" stroke-width="1"' if edge else ""
+        if symbol == "circle-open":
+            body += (f'<circle cx="14" cy="6" r="{r:g}" fill="none" stroke="{escape(color)}" '
+                     'stroke-width="1.5"/>')
+        elif symbol == "square":
+            body += (f'<rect x="{14 - r:g}" y="{6 - r:g}" width="{2 * r:g}" height="{2 * r:g}" '
+                     f'fill="{escape(color)}"{stroke}/>')
+        elif symbol == "star":
+            pts = " ".join(f"{14 + (r if k % 2 == 0 else r / 2.2) * math.sin(k * math.pi / 5):.1f},"
+                           f"{6 - (r if k % 2 == 0 else r / 2.2) * math.cos(k * math.pi / 5):.1f}"
+                           for k in range(10))
+            body += f'<polygon points="{pts}" fill="{escape(color)}"{stroke}/>'
+        else:
+            body += f'<circle cx="14" cy="6" r="{r:g}" fill="{escape(color)}"{stroke}/>'
+    return svg(body)
+
+
+def _legend_html(rows: list[dict]) -> str:
+    """The legends as HTML: one column per group; clicking a row hides or shows its traces."""
+    from html import escape
+
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(row["group"], []).append(row)
+    cols = []
+    for group, items in groups.items():
+        lines = "".join(
+            f'<div class="lg" data-traces="{",".join(map(str, r["traces"]))}">{r["swatch"]}'
+            f"<span>{escape(r['label'])}</span></div>" for r in items)
+        cols.append(f'<div class="lgcol"><div class="lgtitle">{escape(group)}</div>{lines}</div>')
+    return "".join(cols)
 
 
 def _logged_per_decision(result: RunResult) -> int:
@@ -866,6 +947,11 @@ _PAGE = """<!DOCTYPE html>
   #bar button { font-size: 13px; }
   #bar details { color: #555; }
   #replay { width: 100vw; height: calc(100vh - 36px); }
+  #legend { position: absolute; left: 67vw; top: calc(36px + 0.6 * (100vh - 36px));
+            display: flex; gap: 24px; font-size: 11px; z-index: 5; }
+  #legend .lgtitle { font-size: 12px; margin-bottom: 3px; }
+  #legend .lg { display: flex; align-items: center; gap: 6px; height: 17px; cursor: pointer; }
+  #legend .lg.off { opacity: 0.35; }
 </style>
 </head>
 <body>
@@ -877,6 +963,7 @@ _PAGE = """<!DOCTYPE html>
   <details><summary>about this replay</summary><span id="note">__NOTE__</span></details>
 </div>
 <div id="replay"></div>
+<div id="legend">__LEGEND__</div>
 <pre id="replay-status" hidden></pre>
 <script>__PLOTLYJS__</script>
 <script>
@@ -935,6 +1022,15 @@ _PAGE = """<!DOCTYPE html>
         current = e.slider.active; status.frame = current; show();
       });
       window.addEventListener("hashchange", function () { pause(); goTo(hashFrame()); });
+      // the HTML legend toggles its traces, as plotly's legend would
+      Array.prototype.forEach.call(document.querySelectorAll("#legend .lg"), function (el) {
+        el.onclick = function () {
+          var idx = el.getAttribute("data-traces").split(",").map(Number);
+          var off = !el.classList.contains("off");
+          el.classList.toggle("off", off);
+          Plotly.restyle(gd, {visible: off ? false : true}, idx);
+        };
+      });
       var f = hashFrame();  // the figure is drawn at frame 0
       if (f === 0) { status.frame = 0; show(); return null; }
       return goTo(f);
@@ -995,6 +1091,7 @@ def replay_html(built: dict[str, Any]) -> str:
     for key, value in (
         ("__TITLE__", escape(built["title"])),
         ("__NOTE__", escape(built["note"])),
+        ("__LEGEND__", _legend_html(built["legend"])),
         ("__FIGURE__", _js(built["figure"])),
         ("__TIMES__", _js([round(float(t), 4) for t in built["frame_times"]])),
     ):
