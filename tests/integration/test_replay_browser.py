@@ -46,10 +46,25 @@ def opened(tmp_path_factory):
             out["open_s"][f] = browser.open(file_url(path, f"frame={f}"), READY, timeout=90)
             out["status"][f] = json.loads(browser.evaluate("JSON.stringify(window.__replayStatus)"))
             out["png"][f] = browser.screenshot()
+        out["legend"] = _legend_click(browser)
         out["camera"] = _camera_after_animation(browser)
         out["playback"] = _playback(browser)
         out["console"] = list(browser.console)
     return out
+
+
+def _legend_click(browser: Browser) -> dict:
+    """Click the HTML legend's "candidates pruned" row twice; the trace's visibility."""
+    row = ("Array.prototype.find.call(document.querySelectorAll('#legend .lg'), "
+           "function (e) { return e.textContent === 'candidates pruned'; })")
+    index = browser.evaluate(f"Number({row}.getAttribute('data-traces'))")
+    visible = "document.getElementById('replay').data[" + str(index) + "].visible"
+    browser.evaluate(f"{row}.click()")
+    time.sleep(0.3)
+    hidden = browser.evaluate(f"String({visible})")
+    browser.evaluate(f"{row}.click()")
+    time.sleep(0.3)
+    return {"index": index, "hidden": hidden, "shown": browser.evaluate(f"String({visible})")}
 
 
 def _camera_after_animation(browser: Browser) -> tuple[dict, dict]:
@@ -122,6 +137,12 @@ def test_screenshot_not_blank_and_moves_with_the_slider(opened):
     changed_scene = np.any(np.abs(a[scene] - b[scene]) > 0.1, axis=2).mean()
     changed_sep = np.any(np.abs(a[sep] - b[sep]) > 0.1, axis=2).mean()
     assert changed_scene > 0.01 and changed_sep > 0.001  # the scene and the cursor moved
+
+
+def test_html_legend_toggles_its_trace(opened):
+    leg = opened["legend"]
+    assert opened["info"].trace_names[leg["index"]] == "candidates pruned"
+    assert leg["hidden"] == "false" and leg["shown"] == "true"
 
 
 def test_camera_survives_animation(opened):

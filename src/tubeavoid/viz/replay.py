@@ -59,10 +59,12 @@ frames, 22 traces) is about 3.9 MB; what its cold open costs in headless
 Chromium (software WebGL) is plotly.js's parse (the partial bundle takes about
 40 % of the full one's time), the scene's WebGL set-up (shader programs, and the
 3-D tick labels and axis titles, which plotly turns into triangles one distinct
-string at a time, at a cost growing with its length) and the legends; the
-frames themselves (JSON, 2 MB) parse in tens of milliseconds. Hence the two
-sphere meshes, the short axis titles, the shared tick step and a single
-marker symbol (each 3-D marker symbol is also a glyph to triangulate).
+string at a time, at a cost growing with its length) and plotly's SVG legend
+(it measures every entry); the frames themselves (JSON, 2 MB) parse in tens of
+milliseconds. Hence the two sphere meshes, the short axis titles, the shared
+tick step, a single marker symbol (each 3-D marker symbol is also a glyph to
+triangulate) and legends written as HTML beside the plot (a click on an entry
+hides or shows its traces, as in plotly's).
 
 The page reads ``#frame=N`` from its URL at load and starts at frame ``N``. It
 records uncaught errors and ``console.error``/``console.warn`` calls, and
