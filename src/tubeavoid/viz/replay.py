@@ -745,11 +745,13 @@ def build_replay(
                  "transition": {"duration": 0}}
     slider = {
         "active": 0, "x": 0.02, "len": 0.96, "y": 0.0, "yanchor": "top", "pad": {"t": 10},
-        "currentvalue": {"prefix": "t = ", "suffix": " s", "font": {"size": 13, "color": "black"}},
+        # no per-step label: plotly measures every distinct step label at load (0.3 s for
+        # 105 frames on a loaded machine); the title line and the cursor give the time
+        "currentvalue": {"visible": False},
         # one step per frame: the tick labels would overlap, the separation plot has the axis
         "font": {"color": "rgba(0,0,0,0)"}, "ticklen": 3, "minorticklen": 0,
-        "steps": [{"label": f"{t:.1f}", "method": "animate", "args": [[str(f)], step_args]}
-                  for f, t in enumerate(times.tolist())],
+        "steps": [{"label": "", "value": str(f), "method": "animate",
+                   "args": [[str(f)], step_args]} for f in range(len(times))],
     }
     layout = {
         "title": {"text": frames[0]["layout"]["title"]["text"], "x": 0.01, "font": {"size": 14}},
