@@ -369,7 +369,8 @@ def test_page_is_self_contained(sim2, tmp_path):
     bundle, name = rp.plotly_bundle()
     assert bundle in html and ("partial" in name) == rp.PLOTLY_GL3D_BUNDLE.is_file()
     assert not re.search(r"<script[^>]+src=|<link[^>]+href=", html)  # nothing to fetch
-    assert html.count("</script>") == 3  # hook, bundle, replay: no name ended a block
+    # hook, bundle, figure (JSON), replay: no name ended a block
+    assert html.count("</script>") == 4
     assert "a &lt;/script&gt; title" in html and 'id="replay-status"' in html
 
 

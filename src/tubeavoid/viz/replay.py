@@ -970,12 +970,15 @@ _PAGE = """<!DOCTYPE html>
 <div id="legend">__LEGEND__</div>
 <pre id="replay-status" hidden></pre>
 <script>__PLOTLYJS__</script>
+<script type="application/json" id="replay-figure">__FIGURE__</script>
 <script>
 (function () {
   var status = window.__replayStatus, show = window.__replayShow;
   function mark(name) { status.marks[name] = Math.round(performance.now()); }
   mark("plotly_parsed");
-  var FIG = __FIGURE__;
+  // the figure is JSON data, not JavaScript: JSON.parse reads it faster than the engine
+  // parses a 2 MB object literal
+  var FIG = JSON.parse(document.getElementById("replay-figure").textContent);
   mark("data_parsed");
   var TIMES = __TIMES__;
   var gd = document.getElementById("replay");
@@ -1059,8 +1062,9 @@ _PAGE = """<!DOCTYPE html>
 
 
 def _js(obj: Any) -> str:
-    """JSON for a <script> block: no NaN, and no "</" that could end the block."""
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    """JSON for a <script> block: no NaN, and no "<" (written \\u003c), so that nothing in
+    it can end the block or change how the HTML parser reads it ("</", "<!--")."""
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
 
 
 PLOTLY_GL3D_BUNDLE = Path(__file__).with_name("vendor") / "plotly-gl3d.min.js"
