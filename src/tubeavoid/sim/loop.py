@@ -286,7 +286,7 @@ def simulate(
 
 CANDIDATES_PER_DECISION = 400
 """Candidates logged per avoidance decision (the tube makes about 9,600 per
-threatening obstacle; 400 rows of 3 floats, a flag and an index: 14 kB a
+threatening obstacle; 400 rows of 3 floats, an index and a flag: 13 kB a
 decision, and a replay draws at most 400)."""
 
 _FEW_OBSTACLES = 16
