@@ -285,7 +285,7 @@ def simulate(
 
 
 CANDIDATES_PER_DECISION = 400
-"""Candidates logged per avoidance decision (the tube makes about 9,600 per
+"""Candidates logged per avoidance decision (the tube makes up to 9,648 per
 threatening obstacle; 400 rows of 3 floats, an index and a flag: 13 kB a
 decision, and a replay draws at most 400)."""
 
