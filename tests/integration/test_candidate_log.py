@@ -145,3 +145,16 @@ def test_cone_logs_all_its_candidates_with_its_pruning(sim1):
 def test_mask_verdict_takes_rows():
     v = MaskVerdict(np.array([True, False, True, False]))
     assert v(np.array([3, 0, 2])).tolist() == [False, True, True]
+
+
+def test_tube_safe_logs_the_points_it_checks_and_flies(sim1):
+    """tube-safe's candidates are the look-ahead-pushed points its checks fly;
+    the aiming point of each nominal decision is one of them, and kept."""
+    r = simulate(sim1, "tube-safe")
+    nominal = np.flatnonzero(r.dec_avoid & (r.dec_fallback == ""))
+    assert nominal.size >= 10
+    for g in nominal:
+        _, pts, kept = _block(r, g)
+        hit = np.flatnonzero(np.all(pts == r.dec_aiming[g], axis=1))
+        assert hit.size >= 1 and kept[hit].all()
+        assert 0 < kept.sum() < kept.size

@@ -24,7 +24,8 @@ def simulate_trial(encounter: Encounter, algorithm: str, seed: int) -> dict[str,
     from tubeavoid.sim import simulate
 
     result = simulate(
-        encounter.scenario(), algorithm=algorithm, seed=seed, perception=algorithm != "none"
+        encounter.scenario(), algorithm=algorithm, seed=seed, perception=algorithm != "none",
+        log_candidates=0,  # rows keep only the summary; report replays fly again with the log
     )
     return metrics_from_summary(result.summary())
 

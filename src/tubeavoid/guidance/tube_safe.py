@@ -66,7 +66,13 @@ from tubeavoid.guidance.prediction import (
     predict_obstacle_velocity,
     stack_obstacles,
 )
-from tubeavoid.guidance.selection import FlightChecker, escape_point, first_passing, ranking_keys
+from tubeavoid.guidance.selection import (
+    CheckVerdict,
+    FlightChecker,
+    escape_point,
+    first_passing,
+    ranking_keys,
+)
 from tubeavoid.guidance.tube import D_S_QUANTUM_M, _circles, _hold_clearance
 from tubeavoid.params import TubeParams, TubeSafeParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
@@ -358,6 +364,8 @@ def tube_safe_aiming_point(
         d_s = np.arccos(np.clip(cos, -1.0, 1.0))
         quantum = HEADING_QUANTUM_RAD
     keys = ranking_keys(d_s, quantum)
+    # The checked and flown points (after the look-ahead push) are the candidates.
+    common["candidates"] = cand.T
     exit_fallback = sp.full_speed_escape
     # The slack is given up in steps (full, half, none) before any fallback.
     levels = (1.0, 0.5, 0.0) if np.any(slack > 0.0) else (0.0,)
@@ -376,6 +384,7 @@ def tube_safe_aiming_point(
         if res.passed:
             fallback = None if i == 0 else ("half_slack" if f > 0.0 else "no_slack")
             break
+    common["candidate_verdict"] = CheckVerdict(checker)  # for logs only: the deciding level
     if not res.passed and exit_fallback:
         # No tube candidate is safe: leave at cruise along the best sampled exit
         # rather than crawl to the least-bad candidate (which stops the vehicle).
