@@ -13,18 +13,19 @@ whose flight passes the check. It is done lazily and exactly:
 
 * the 4096 best keys are extracted with a partition and sorted; the rest
   is sorted only if none of them passes;
-* blocks of 2048 ranked candidates are screened: the squared distance to an
-  obstacle along the flight is a quartic in time, and it is evaluated at the
-  three check samples nearest its closest approach (the linearised one,
-  refined by a Newton step). Those samples belong to the check's own sample
-  set, so a screened-out candidate is a true rejection. The candidate's own
-  obstacle is screened first, the others only for the survivors;
-* the survivors are then checked on every sample, in rank order, in small
-  groups, until one passes.
+* the ranked candidates are then visited one by one by a compiled loop
+  (numba, cached), which stops at the first that passes. Each is first
+  screened: the squared distance to an obstacle along the flight is a
+  quartic in time, and it is evaluated at the three check samples nearest
+  its closest approach (the linearised one, refined by a Newton step). Those
+  samples belong to the check's own sample set, so a screened-out candidate
+  is a true rejection. The candidate's own obstacle is screened first, the
+  others only if it survives; a survivor is then checked on every sample.
 
 Typically thousands of candidates (the goal side of a tube) are rejected
 before the first pass; the screen makes each rejection cost a few dozen
-arithmetic operations instead of a hundred samples per obstacle.
+arithmetic operations instead of a hundred samples per obstacle, and the
+loop does no work on the candidates after the chosen one.
 
 Internally candidate arrays are component-major, shape (3, N): numpy is
 several times faster on contiguous rows than on (N, 3) with a tiny last axis.
@@ -32,10 +33,12 @@ several times faster on contiguous rows than on (N, 3) with a tiny last axis.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 __all__ = [
     "unit_rows",
@@ -58,19 +61,8 @@ to the lowest rank)."""
 _MAX_KEY = 2**62
 """Composite keys stay below this (int64 headroom)."""
 
-_SCREEN_BLOCK = 2048
-"""Candidates screened per vectorised call (a sorted chunk is screened block by
-block, so a large last chunk is not screened beyond the first pass)."""
-
 _NEWTON_STEPS = 1
 """Newton steps from the linearised closest approach in the screen."""
-
-_OFFSETS = np.array([-1.0, 0.0, 1.0])
-"""Grid offsets of the screen's samples around the estimated closest approach."""
-
-_ELEMENT_BUDGET = 300_000
-"""Largest (obstacles x candidates x samples) block evaluated at once: bounds
-the temporaries of one vectorised full check to a few MB."""
 
 
 def unit_rows(x: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
@@ -200,16 +192,208 @@ def iter_ranked_chunks(keys: np.ndarray, first: int = 4096) -> Iterator[tuple[in
         yield 0, np.sort(keys) % n
 
 
-def _horner(c0, c1, c2, c3, c4, t):
-    """``c0 + c1 t + c2 t^2 + c3 t^3 + c4 t^4`` (broadcasting)."""
-    q = c4 * t + c3
-    q *= t
-    q += c2
-    q *= t
-    q += c1
-    q *= t
-    q += c0
-    return q
+@njit(cache=True, inline="always")
+def _horner(c0: float, c1: float, c2: float, c3: float, c4: float, t: float) -> float:
+    """``c0 + c1 t + c2 t^2 + c3 t^3 + c4 t^4``."""
+    return (((c4 * t + c3) * t + c2) * t + c1) * t + c0
+
+
+@njit(cache=True, inline="always")
+def _flight(x: float, y: float, z: float, r: np.ndarray, v_avg: float):
+    """Flight to one candidate: v_p (3 floats), |v_p|^2 and t_go (eqs. 12-14)."""
+    d0, d1, d2 = x - r[0], y - r[1], z - r[2]
+    lp = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)  # eq. (12)
+    t_go = lp / v_avg  # eq. (13)
+    if lp > 0.0:
+        scale = v_avg / lp
+        return d0 * scale, d1 * scale, d2 * scale, v_avg * v_avg, t_go  # eq. (14)
+    return 0.0, 0.0, 0.0, 0.0, t_go
+
+
+@njit(cache=True, inline="always")
+def _coefficients(j: int, w0: float, w1: float, w2: float, vv: float, obs: np.ndarray):
+    """Quartic coefficients c1, c2, c3 of the squared distance to obstacle ``j``."""
+    o = obs[j]
+    dvp = o[0] * w0 + o[1] * w1 + o[2] * w2
+    vvp = o[3] * w0 + o[4] * w1 + o[5] * w2
+    avp = o[6] * w0 + o[7] * w1 + o[8] * w2
+    c1 = 2.0 * (dvp - o[9])
+    c2 = vv - 2.0 * vvp + o[10]
+    c3 = o[11] - avp
+    return c1, c2, c3
+
+
+@njit(cache=True)
+def _screen_one(j: int, c1: float, c2: float, c3: float, t_go: float, obs: np.ndarray,
+                step: float) -> float:  # fmt: skip
+    """Upper bound on the clearance from obstacle ``j``: the quartic at the three
+    grid samples nearest its closest approach (linearised, then Newton steps)."""
+    o = obs[j]
+    c0, c4, da, radius = o[12], o[13], o[14], o[15]
+    # Closest approach of the linearised motion D + t W (W = 0 gives c1 = 0, t = 0).
+    t = (c1 * -0.5) / (c2 + da + 1e-300)
+    t = min(max(t, 0.0), t_go)
+    # Newton on f'(t) / 2 toward the quartic's closest approach, only where f is convex.
+    for _ in range(_NEWTON_STEPS):
+        g = ((2.0 * c4 * t + 1.5 * c3) * t + c2) * t + 0.5 * c1
+        dg = (6.0 * c4 * t + 3.0 * c3) * t + c2
+        if dg > 1e-12:
+            t = t - g / dg
+        t = min(max(t, 0.0), t_go)
+    k = np.rint(t * (1.0 / step))
+    f = np.inf
+    for off in (-1.0, 0.0, 1.0):
+        tk = min(max(k + off, 0.0) * step, t_go)
+        f = min(f, _horner(c0, c1, c2, c3, c4, tk))
+    return math.sqrt(max(f, 0.0)) - radius
+
+
+@njit(cache=True)
+def _exact_one(j: int, c1: float, c2: float, c3: float, t_go: float, obs: np.ndarray,
+               step: float, stop: bool) -> float:  # fmt: skip
+    """Clearance from obstacle ``j`` over every check sample ``min(k step, t_go)``;
+    with ``stop``, the clearance at the first sample found within r_s (an upper
+    bound on the exact value, <= 0) as soon as there is one."""
+    o = obs[j]
+    c0, c4, radius = o[12], o[13], o[15]
+    r2 = radius * radius
+    n_s = int(math.floor(t_go / step)) + 2
+    f = np.inf
+    for k in range(n_s):
+        fk = _horner(c0, c1, c2, c3, c4, min(k * step, t_go))
+        f = min(f, fk)
+        if stop and fk <= r2 and math.sqrt(max(fk, 0.0)) - radius <= 0.0:
+            break
+    return math.sqrt(max(f, 0.0)) - radius
+
+
+@njit(cache=True)
+def _screen(i: int, X, Y, Z, r, obs, v_avg, step, own: int, first: int, stop: bool):
+    """Screen bound of candidate ``i``: ``(bound, obstacle, complete)``.
+
+    The candidate's own obstacle ``own`` (-1: none) is screened first and its
+    bound returned if it is <= 0 (a rejection); otherwise every obstacle is
+    screened, ``first`` first, and the bound is their least one. With ``stop``
+    the screen ends at the first obstacle with a bound <= 0 (still an upper
+    bound on the clearance, ``complete`` False). ``obstacle`` is the one that
+    gave the returned bound."""
+    w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
+    best, arg = np.inf, -1
+    if own >= 0:
+        c1, c2, c3 = _coefficients(own, w0, w1, w2, vv, obs)
+        best, arg = _screen_one(own, c1, c2, c3, t_go, obs, step), own
+        if best <= 0.0:
+            return best, arg, True
+    n = obs.shape[0]
+    for m in range(-1, n):
+        j = first if m < 0 else m
+        if j < 0 or j == own or (m >= 0 and j == first):
+            continue
+        c1, c2, c3 = _coefficients(j, w0, w1, w2, vv, obs)
+        b = _screen_one(j, c1, c2, c3, t_go, obs, step)
+        if b < best:
+            best, arg = b, j
+        if stop and best <= 0.0:
+            return best, arg, False
+    return best, arg, True
+
+
+@njit(cache=True)
+def _exact(i: int, X, Y, Z, r, obs, v_avg, step, first: int, stop: bool):
+    """Exact clearance of candidate ``i`` over every obstacle and sample:
+    ``(clearance, complete)``. With ``stop`` it ends at the first sample within
+    an r_s (obstacle ``first`` checked first), returning an upper bound <= 0
+    with ``complete`` False."""
+    w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
+    best = np.inf
+    n = obs.shape[0]
+    for m in range(-1, n):
+        j = first if m < 0 else m
+        if j < 0 or (m >= 0 and j == first):
+            continue
+        c1, c2, c3 = _coefficients(j, w0, w1, w2, vv, obs)
+        best = min(best, _exact_one(j, c1, c2, c3, t_go, obs, step, stop))
+        if stop and best <= 0.0:
+            return best, False
+    return best, True
+
+
+@njit(cache=True)
+def _evaluate(idx, X, Y, Z, r, obs, v_avg, step, source, exact: bool) -> np.ndarray:
+    out = np.empty(idx.size)
+    for m in range(idx.size):
+        i = idx[m]
+        if exact:
+            out[m] = _exact(i, X, Y, Z, r, obs, v_avg, step, -1, False)[0]
+        else:
+            own = source[i] if source.size else -1
+            out[m] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, -1, False)[0]
+    return out
+
+
+_PARTIAL, _SCREENED, _EXACT = 0, 1, 2
+"""States of a visited candidate's bound: a screen stopped at its first
+rejection, the full screen (possibly tightened by a stopped exact check), exact."""
+
+
+@njit(cache=True)
+def _first_pass(order, X, Y, Z, r, obs, v_avg, step, source, bound, state) -> int:
+    """Position in ``order`` of the first candidate whose flight passes, or -1.
+
+    Every candidate visited gets an upper bound on its clearance in ``bound``
+    and its kind in ``state``. Consecutive candidates in rank order are
+    usually rejected by the same obstacle, so it is tried first."""
+    last = -1
+    for m in range(order.size):
+        i = order[m]
+        own = source[i] if source.size else -1
+        ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, True)
+        bound[i] = ub
+        state[i] = _SCREENED if complete else _PARTIAL
+        if ub <= 0.0:
+            if arg != own:
+                last = arg
+            continue
+        c, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, True)
+        bound[i] = min(ub, c)
+        if complete:
+            state[i] = _EXACT
+            if c > 0.0:
+                return m
+    return -1
+
+
+@njit(cache=True)
+def _complete_bounds(X, Y, Z, r, obs, v_avg, step, source, bound, state) -> None:
+    """Full screens of the candidates whose screen stopped early."""
+    for i in range(bound.size):
+        if state[i] == _PARTIAL:
+            own = source[i] if source.size else -1
+            bound[i] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, -1, False)[0]
+            state[i] = _SCREENED
+
+
+@njit(cache=True)
+def _best_clearance(order, keys, X, Y, Z, r, obs, v_avg, step, bound, state, tie: float):
+    """Largest exact clearance (lowest key among those within ``tie`` of it),
+    visiting ``order`` (decreasing bound) until no bound can reach it."""
+    top = -np.inf
+    n_seen = 0
+    for m in range(order.size):
+        i = order[m]
+        if bound[i] < top - tie:
+            break
+        if state[i] != _EXACT:
+            bound[i] = _exact(i, X, Y, Z, r, obs, v_avg, step, -1, False)[0]
+            state[i] = _EXACT
+        top = max(top, bound[i])
+        n_seen = m + 1
+    best = -1
+    for m in range(n_seen):
+        i = order[m]
+        if bound[i] >= top - tie and (best < 0 or keys[i] < keys[best]):
+            best = i
+    return best
 
 
 class FlightChecker:
@@ -222,6 +406,9 @@ class FlightChecker:
     The samples are ``0, step, 2 step, ...`` up to ``t_go`` plus ``t_go``
     itself; a flight passes iff every sample is farther than r_s from every
     obstacle (the paper rejects on ``distance <= r_s``).
+
+    The check and its screen are compiled (numba, cached) and run candidate
+    by candidate, so that a lazy search stops at the first passing one.
 
     Parameters
     ----------
@@ -253,97 +440,32 @@ class FlightChecker:
         step: float,
         source: np.ndarray | None = None,
     ) -> None:
-        self.X, self.Y, self.Z = (np.ascontiguousarray(c) for c in cand)
+        self.X, self.Y, self.Z = (np.ascontiguousarray(c, dtype=np.float64) for c in cand)
         self.P, self.V, self.A, self.R = P, V, A, R
-        self.r, self.v_avg, self.step = r, float(v_avg), float(step)
+        self.r = np.ascontiguousarray(r, dtype=np.float64)
+        self.v_avg, self.step = float(v_avg), float(step)
         self.source = source
-        self.D = r - P  # (n, 3)
-        self.c0 = (self.D * self.D).sum(axis=1)  # (n,)
-        self.c4 = 0.25 * (A * A).sum(axis=1)
-        self.VV = (V * V).sum(axis=1)
-        self.DA = (self.D * A).sum(axis=1)
-        self.DV = (self.D * V).sum(axis=1)
-        self.VA = (V * A).sum(axis=1)
+        D = self.r - P  # (n, 3)
+        # Per obstacle: D, V, A, D.V, |V|^2 - D.A, V.A, |D|^2 (c0), |A|^2 / 4 (c4), D.A, r_s.
+        obs = np.empty((P.shape[0], 16))
+        obs[:, 0:3], obs[:, 3:6], obs[:, 6:9] = D, V, A
+        da = (D * A).sum(axis=1)
+        obs[:, 9] = (D * V).sum(axis=1)
+        obs[:, 10] = (V * V).sum(axis=1) - da
+        obs[:, 11] = (V * A).sum(axis=1)
+        obs[:, 12] = (D * D).sum(axis=1)
+        obs[:, 13] = 0.25 * (A * A).sum(axis=1)
+        obs[:, 14] = da
+        obs[:, 15] = R
+        self.obs = obs
+        self._source = (
+            np.zeros(0, dtype=np.int64)
+            if source is None or P.shape[0] == 1
+            else np.ascontiguousarray(source, dtype=np.int64)
+        )
 
-    def _flight(self, idx: np.ndarray):
-        """Velocity v_p (3, b), |v_p|^2 (b,) and t_go (b,) of candidates ``idx``."""
-        d = np.empty((3, idx.shape[0]))
-        for k, comp in enumerate((self.X, self.Y, self.Z)):
-            np.subtract(comp.take(idx), self.r[k], out=d[k])
-        lp = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])  # eq. (12)
-        t_go = lp / self.v_avg  # eq. (13)
-        scale = np.divide(self.v_avg, lp, out=np.zeros_like(lp), where=lp > 0.0)
-        vp = d * scale  # eq. (14)
-        vv = np.where(lp > 0.0, self.v_avg * self.v_avg, 0.0)
-        return vp, vv, t_go
-
-    def _coefficients(self, vp, vv):
-        """Quartic coefficients c1, c2, c3 against every obstacle, each (n, b)."""
-        dvp, vvp, avp = self.D @ vp, self.V @ vp, self.A @ vp
-        c1 = 2.0 * (dvp - self.DV[:, None])
-        c2 = vv[None, :] - 2.0 * vvp + (self.VV - self.DA)[:, None]
-        c3 = self.VA[:, None] - avp
-        return c1, c2, c3
-
-    def _own_coefficients(self, vp, vv, own):
-        """Quartic coefficients c1, c2, c3 against obstacle ``own[i]`` only, each (b,)."""
-        flat = own * vp.shape[1] + np.arange(vp.shape[1])
-        dvp = (self.D @ vp).ravel().take(flat)
-        vvp = (self.V @ vp).ravel().take(flat)
-        avp = (self.A @ vp).ravel().take(flat)
-        c1 = 2.0 * (dvp - self.DV.take(own))
-        c2 = vv - 2.0 * vvp + (self.VV - self.DA).take(own)
-        c3 = self.VA.take(own) - avp
-        return c1, c2, c3
-
-    def _bound(self, c0, c1, c2, c3, c4, da, radius, t_go):
-        """Clearance at the check samples around the closest approach (broadcasting).
-
-        The squared distance is ``f(t) = c0 + c1 t + c2 t^2 + c3 t^3 + c4 t^4``;
-        ``da = D . A`` so that ``c2 + da = |W|^2``. Written with in-place
-        operations: on blocks of a few thousand candidates the cost is the
-        number of numpy calls.
-        """
-        # Closest approach of the linearised motion D + t W (W = 0 gives c1 = 0, t = 0).
-        ww = c2 + da
-        ww += 1e-300
-        t = c1 * -0.5
-        t /= ww
-        np.maximum(t, 0.0, out=t)
-        np.minimum(t, t_go, out=t)
-        # Newton on f'(t) / 2 towards the closest approach of the quartic, only where f is
-        # convex (f'' > 0) so that the step heads for a minimum.
-        c4x2, c3x15, c4x6, c3x3, c1h = 2.0 * c4, 1.5 * c3, 6.0 * c4, 3.0 * c3, 0.5 * c1
-        for _ in range(_NEWTON_STEPS):
-            g = c4x2 * t
-            g += c3x15
-            g *= t
-            g += c2
-            g *= t
-            g += c1h
-            dg = c4x6 * t
-            dg += c3x3
-            dg *= t
-            dg += c2
-            convex = dg > 1e-12
-            np.maximum(dg, 1e-12, out=dg)
-            g /= dg
-            g *= convex
-            t -= g
-            np.maximum(t, 0.0, out=t)
-            np.minimum(t, t_go, out=t)
-        # The three grid samples nearest t (a sample past t_go is t_go itself), stacked.
-        t *= 1.0 / self.step
-        np.rint(t, out=t)
-        tk = t[None] + _OFFSETS.reshape((3,) + (1,) * t.ndim)
-        np.maximum(tk, 0.0, out=tk)
-        tk *= self.step
-        np.minimum(tk, t_go, out=tk)
-        f = _horner(c0, c1, c2, c3, c4, tk).min(axis=0)
-        np.maximum(f, 0.0, out=f)
-        np.sqrt(f, out=f)
-        f -= radius
-        return f
+    def _args(self):
+        return self.X, self.Y, self.Z, self.r, self.obs, self.v_avg, self.step
 
     def screen(self, idx: np.ndarray) -> np.ndarray:
         """Upper bound on each candidate's clearance from a few check samples, m.
@@ -352,31 +474,11 @@ class FlightChecker:
         closest approach (the linearised one refined by Newton steps on the
         quartic's derivative, clipped to [0, t_go]). They are members of the
         full sample set, so a bound <= 0 is a true rejection. The candidate's
-        own obstacle (``source``) is screened first and the others only for
-        the survivors: most rejections come from the candidate's own tube.
+        own obstacle (``source``) is screened first and the others only if it
+        passes: most rejections come from the candidate's own tube.
         """
-        vp, vv, t_go = self._flight(idx)
-        n = self.P.shape[0]
-        if self.source is None or n == 1:
-            c1, c2, c3 = self._coefficients(vp, vv)
-            return self._bound(
-                self.c0[:, None], c1, c2, c3, self.c4[:, None], self.DA[:, None],
-                self.R[:, None], t_go[None, :],
-            ).min(axis=0)
-        own = self.source[idx]
-        c1, c2, c3 = self._own_coefficients(vp, vv, own)
-        bound = self._bound(
-            self.c0[own], c1, c2, c3, self.c4[own], self.DA[own], self.R[own], t_go
-        )
-        alive = np.flatnonzero(bound > 0.0)
-        if alive.size:
-            c1, c2, c3 = self._coefficients(vp[:, alive], vv[alive])
-            others = self._bound(
-                self.c0[:, None], c1, c2, c3, self.c4[:, None], self.DA[:, None],
-                self.R[:, None], t_go[None, alive],
-            ).min(axis=0)
-            bound[alive] = np.minimum(bound[alive], others)
-        return bound
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        return _evaluate(idx, *self._args(), self._source, False)
 
     def clearance(self, idx: np.ndarray) -> np.ndarray:
         """Exact minimum clearance over all check samples and obstacles, m.
@@ -386,27 +488,10 @@ class FlightChecker:
         ndarray, shape (len(idx),)
             ``min (distance - r_s)``; the flight passes iff it is > 0.
         """
-        m, n = idx.shape[0], self.P.shape[0]
-        if m == 0 or n == 0:
-            return np.full(m, np.inf)
-        vp, vv, t_go = self._flight(idx)
-        c1, c2, c3 = self._coefficients(vp, vv)
-        out = np.empty(m)
-        i = 0
-        while i < m:
-            s_max = int(np.floor(t_go[i:].max() / self.step)) + 2
-            j = min(m, i + max(1, _ELEMENT_BUDGET // (n * s_max)))
-            s_max = int(np.floor(t_go[i:j].max() / self.step)) + 2
-            # Samples beyond a candidate's t_go collapse onto t_go: that adds the end point.
-            t = np.minimum(np.arange(s_max) * self.step, t_go[i:j, None])[None, :, :]
-            q = _horner(
-                self.c0[:, None, None], c1[:, i:j, None], c2[:, i:j, None], c3[:, i:j, None],
-                self.c4[:, None, None], t,
-            )
-            dmin = np.sqrt(np.maximum(q.min(axis=2), 0.0))  # (n, b)
-            out[i:j] = (dmin - self.R[:, None]).min(axis=0)
-            i = j
-        return out
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        if idx.size == 0 or self.obs.shape[0] == 0:
+            return np.full(idx.size, np.inf)
+        return _evaluate(idx, *self._args(), self._source, True)
 
 
 def path_clearances(
@@ -496,45 +581,24 @@ def first_passing(
     n = keys.shape[0]
     if n == 0:
         return SelectionResult(None, False, 0, -np.inf)
-    bound = np.full(n, np.inf)  # upper bounds on clearance; exact where `exact`
-    exact = np.zeros(n, dtype=bool)
-    for chunk_start, chunk in iter_ranked_chunks(keys):
-        for off in range(0, chunk.size, _SCREEN_BLOCK):
-            start, idx = chunk_start + off, chunk[off : off + _SCREEN_BLOCK]
-            ub = checker.screen(idx)
-            bound[idx] = ub
-            survivors = np.flatnonzero(ub > 0.0)  # positions within idx
-            pos, group = 0, 8
-            while pos < survivors.size:
-                sel = survivors[pos : pos + group]
-                clear = checker.clearance(idx[sel])
-                bound[idx[sel]] = clear
-                exact[idx[sel]] = True
-                ok = clear > 0.0
-                if ok.any():
-                    k = int(np.argmax(ok))
-                    return SelectionResult(
-                        int(idx[sel[k]]), True, start + int(sel[k]), float(clear[k])
-                    )
-                pos, group = pos + group, group * 2
+    if checker.obs.shape[0] == 0:
+        first = int(np.argmin(keys))
+        return SelectionResult(first, True, 0, np.inf)
+    bound = np.full(n, np.inf)  # upper bounds on clearance, of the kind in `state`
+    state = np.full(n, _PARTIAL, dtype=np.int8)
+    args = checker._args()
+    for start, chunk in iter_ranked_chunks(keys):
+        m = _first_pass(chunk, *args, checker._source, bound, state)
+        if m >= 0:
+            i = int(chunk[m])
+            return SelectionResult(i, True, start + m, float(bound[i]))
     if not find_best:
         return SelectionResult(None, False, n, -np.inf)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound
     # (bounds are >= exact values, so nothing within the tie tolerance is missed).
+    _complete_bounds(*args, checker._source, bound, state)
     order = np.lexsort((keys, -bound))
-    top = -np.inf
-    pos, group = 0, 64
-    while pos < n and bound[order[pos]] >= top - CLEARANCE_TIE_M:
-        sel = order[pos : pos + group]
-        todo = sel[~exact[sel]]
-        if todo.size:
-            bound[todo] = checker.clearance(todo)
-            exact[todo] = True
-        top = max(top, float(bound[sel].max()))
-        pos, group = pos + group, group * 2
-    seen = order[:pos]
-    ties = seen[bound[seen] >= top - CLEARANCE_TIE_M]
-    best = int(ties[np.argmin(keys[ties])])
+    best = int(_best_clearance(order, keys, *args, bound, state, CLEARANCE_TIE_M))
     return SelectionResult(best, False, n, float(bound[best]))
 
 
