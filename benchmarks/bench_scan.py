@@ -36,7 +36,8 @@ Run: ``python benchmarks/bench_scan.py [--repeat 5] [--save F | --load F] [--no-
    clustered by the anchors of ``benchmarks/bench_clustering.py`` (scipy
    single linkage up to 10k points, cKDTree + connected components, sklearn
    DBSCAN(min_samples=1), Open3D), each checked for the same partition; a
-   missing one is skipped with the reason.
+   missing one is skipped with the reason, and the neighbour-list anchors are
+   skipped above 30 million pairs within the cutoff (as in bench_clustering).
 
 Goals (issue 15, this 2-core machine): max <= 10 ms on the Sim II straight
 replay; p99 <= 3 ms on the closed-loop flights, for ``tube`` and ``tube-safe``.
@@ -225,7 +226,8 @@ def anchor_table(recs: list[dict]) -> None:
         n_pairs = (tree.count_neighbors(tree, bc.CUTOFF) - pts.shape[0]) // 2
         ours = cluster_points(pts, bc.CUTOFF)
         t_ours = bc.best_ms(lambda p=pts: cluster_points(p, bc.CUTOFF))
-        row = f"{rec['scenario'] + '/' + rec['algorithm']:>16} {pts.shape[0]:6d} {n_pairs:10d} {t_ours:8.2f}"
+        label = rec["scenario"] + "/" + rec["algorithm"]
+        row = f"{label:>16} {pts.shape[0]:6d} {n_pairs:10d} {t_ours:8.2f}"
         for a, fn in anchors.items():
             if (a == "scipy" and pts.shape[0] > bc.SCIPY_MAX_N) or (
                 a != "scipy" and n_pairs > bc.PAIRS_MAX

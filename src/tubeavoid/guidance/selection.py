@@ -597,7 +597,12 @@ def first_passing(
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound
     # (bounds are >= exact values, so nothing within the tie tolerance is missed).
     _complete_bounds(*args, checker._source, bound, state)
-    order = np.lexsort((keys, -bound))
+    # Only candidates whose bound reaches the exact clearance of the best-bounded
+    # one (less the tie tolerance) can be the answer: sort those alone.
+    first = np.array([int(np.argmax(bound))])
+    _best_clearance(first, keys, *args, bound, state, CLEARANCE_TIE_M)
+    near = np.flatnonzero(bound >= bound[first[0]] - CLEARANCE_TIE_M)
+    order = near[np.argsort(-bound[near], kind="stable")]
     best = int(_best_clearance(order, keys, *args, bound, state, CLEARANCE_TIE_M))
     return SelectionResult(best, False, n, float(bound[best]))
 

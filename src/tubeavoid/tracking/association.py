@@ -31,9 +31,11 @@ tracks.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.perception.clustering import cluster_points
 from tubeavoid.tracking.kalman import predict_positions
@@ -137,37 +139,54 @@ class Association:
         return None
 
 
-_EXPANSION_RTOL = 1e-9
-"""Relative width (of |p|^2 + |s|^2 + reach^2) of the band around reach^2 in
-which the expanded squared distance is not trusted and is recomputed."""
+@njit(cache=True)
+def _within_reach_kernel(points: np.ndarray, samples: np.ndarray, r2: float) -> np.ndarray:
+    n, m = points.shape[0], samples.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        for s in range(m):
+            dx, dy, dz = px - samples[s, 0], py - samples[s, 1], pz - samples[s, 2]
+            if (dx * dx + dz * dz) + dy * dy <= r2:
+                out[i] = True
+                break
+    return out
 
 
 def _within_reach(points: np.ndarray, samples: np.ndarray, reach: float) -> np.ndarray:
-    """Rows of ``points`` (N, 3) within ``reach`` of some row of ``samples`` (S, 3).
-
-    Same decision as ``min_s |p - s|^2 <= reach^2`` evaluated pair by pair, at
-    a fraction of the cost: squared distances are expanded as
-    ``|p|^2 - 2 p.s + |s|^2`` (one matrix product), whose rounding error is
-    far below the band around reach^2 inside which rows are recomputed with
-    the pairwise formula.
-    """
+    """Rows of ``points`` (N, 3) within ``reach`` of some row of ``samples`` (S, 3):
+    ``min_s |p - s|^2 <= reach^2``, pair by pair (compiled, cached), stopping
+    at the first sample in reach."""
     if points.shape[0] == 0 or samples.shape[0] == 0:
         return np.zeros(points.shape[0], dtype=bool)
-    pp = np.einsum("ij,ij->i", points, points)
-    ss = np.einsum("ij,ij->i", samples, samples)
-    # (S, N) layout: the minimum over samples is then a fast outer-axis reduction.
-    d2 = (-2.0 * samples) @ points.T
-    d2 += ss[:, None]
-    m = d2.min(axis=0)
-    m += pp
-    r2 = reach * reach
-    within = m <= r2
-    band = _EXPANSION_RTOL * (float(pp.max()) + float(ss.max()) + r2)
-    unsure = np.flatnonzero(np.abs(m - r2) <= band)
-    if unsure.size:
-        d = points[unsure][:, None, :] - samples[None, :, :]
-        within[unsure] = np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= r2
-    return within
+    return _within_reach_kernel(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(samples, dtype=np.float64),
+        float(reach) * float(reach),
+    )
+
+
+@njit(cache=True)
+def _nearest_surface(points, now, rho, within) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the owner (column) whose predicted surface ``|p - now_k| = rho_k``
+    is nearest among those reaching it (``within``), first on ties, and
+    whether any reaches it."""
+    n, k_own = points.shape[0], now.shape[0]
+    pick = np.zeros(n, dtype=np.int64)
+    reached = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        best = np.inf
+        for k in range(k_own):
+            if not within[i, k]:
+                continue
+            reached[i] = True
+            dx = points[i, 0] - now[k, 0]
+            dy = points[i, 1] - now[k, 1]
+            dz = points[i, 2] - now[k, 2]
+            surf = abs(math.sqrt(dx * dx + dy * dy + dz * dz) - rho[k])
+            if surf < best:
+                best, pick[i] = surf, k
+    return pick, reached
 
 
 def _greedy(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
@@ -269,19 +288,23 @@ def associate(
         taken[j] = True
         n_j = clusters[j].shape[0]
         owners = [i for i, _ in claim]
-        within = np.column_stack([np.ones(n_j, bool) if m is None else m for _, m in claim])
         if len(owners) == 1:
-            pick = np.zeros(n_j, dtype=np.int64)
-        else:
-            # Several obstacles in one cluster: each point to the nearest
-            # predicted surface (at the current time) among the tracks reaching it.
-            now = samples[owners, -1]
-            surf = np.abs(
-                np.linalg.norm(clusters[j][:, None, :] - now[None, :, :], axis=2)
-                - body_radii[owners][None, :]
-            )
-            pick = np.argmin(np.where(within, surf, np.inf), axis=1)
-        reached = within.any(axis=1)
+            m = claim[0][1]
+            r = np.arange(n_j) if m is None else np.flatnonzero(m)
+            if r.size:
+                rows[owners[0]].append((j, r))
+            if r.size < n_j:
+                leftovers.append((j, np.flatnonzero(~m)))
+            continue
+        # Several obstacles in one cluster: each point to the nearest
+        # predicted surface (at the current time) among the tracks reaching it.
+        within = np.column_stack([np.ones(n_j, bool) if m is None else m for _, m in claim])
+        pick, reached = _nearest_surface(
+            np.ascontiguousarray(clusters[j], dtype=np.float64),
+            np.ascontiguousarray(samples[owners, -1]),
+            np.ascontiguousarray(body_radii[owners]),
+            within,
+        )
         for k, i in enumerate(owners):
             r = np.flatnonzero(reached & (pick == k))
             if r.size:
