@@ -27,9 +27,11 @@ number of clusters.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -97,40 +99,76 @@ points count as coplanar (or collinear) and no sphere is fitted."""
 _IU, _JU = np.triu_indices(3)
 """Upper-triangle index pairs of a 3x3 matrix (the six second moments)."""
 _SLICED_GROUPS_MAX = 16
-"""Up to this many groups, per-row group offsets are applied slice by slice
-(rows are sorted by group) rather than through a gathered (N, 3) array, and
-the fit moments come from per-group Gram matrices rather than one reduceat."""
+"""Up to this many groups the fit moments come from per-group Gram matrices
+rather than one reduceat."""
 
 
-def _minus_group_rows(
-    P: np.ndarray,
-    rows: np.ndarray,
-    starts: np.ndarray,
-    g: np.ndarray,
-    out: np.ndarray | None = None,
-):
-    """P - rows[g] for rows P sorted by group (``starts`` = first row of each),
-    into ``out`` (any (N, 3) view) if given."""
-    if out is None:
-        out = np.empty_like(P)
-    if starts.size > _SLICED_GROUPS_MAX:
-        return np.subtract(P, rows[g], out=out)
-    ends = np.append(starts[1:], P.shape[0])
-    for k in range(starts.size):
-        np.subtract(P[starts[k] : ends[k]], rows[k], out=out[starts[k] : ends[k]])
-    return out
+@njit(cache=True)
+def _moment_rows(P: np.ndarray, ref: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Rows (q, |q|^2, 1) of the Gram moments, (5, N), q = p - ref[g] (compiled:
+    one pass instead of a strided write and a reduction)."""
+    n = P.shape[0]
+    A = np.empty((5, n))
+    for i in range(n):
+        k = g[i]
+        q0, q1, q2 = P[i, 0] - ref[k, 0], P[i, 1] - ref[k, 1], P[i, 2] - ref[k, 2]
+        A[0, i], A[1, i], A[2, i] = q0, q1, q2
+        A[3, i] = q0 * q0 + q1 * q1 + q2 * q2
+        A[4, i] = 1.0
+    return A
+
+
+@njit(cache=True)
+def _row_distances(P: np.ndarray, centers: np.ndarray, g: np.ndarray, rows: np.ndarray,
+                   out: np.ndarray) -> None:  # fmt: skip
+    """``out[i] = |P[i] - centers[g[i]]|`` for the rows whose group is in ``rows``
+    (a per-group mask), compiled; the sum of squares is taken in the order of
+    ``np.einsum("ij,ij->i")`` ((x^2 + z^2) + y^2), so the values are the same."""
+    for i in range(P.shape[0]):
+        k = g[i]
+        if not rows[k]:
+            continue
+        d0, d1, d2 = P[i, 0] - centers[k, 0], P[i, 1] - centers[k, 1], P[i, 2] - centers[k, 2]
+        out[i] = math.sqrt((d0 * d0 + d2 * d2) + d1 * d1)
+
+
+@njit(cache=True)
+def _label_order(labels: np.ndarray, n_labels: int):
+    """Stable counting sort of the rows by label, rows labelled < 0 dropped:
+    (order, starts, g) as :func:`group_by_label` returns them."""
+    counts = np.zeros(n_labels + 1, dtype=np.int64)
+    for lab in labels:
+        if lab >= 0:
+            counts[lab + 1] += 1
+    group = np.full(n_labels, -1, dtype=np.int64)
+    n_groups = 0
+    for lab in range(n_labels):
+        if counts[lab + 1] > 0:
+            group[lab] = n_groups
+            n_groups += 1
+        counts[lab + 1] += counts[lab]
+    order = np.empty(counts[n_labels], dtype=np.int64)
+    g = np.empty(counts[n_labels], dtype=np.int64)
+    starts = np.empty(n_groups, dtype=np.int64)
+    pos = counts[:n_labels].copy()
+    for lab in range(n_labels):
+        if group[lab] >= 0:
+            starts[group[lab]] = pos[lab]
+    for i in range(labels.size):
+        lab = labels[i]
+        if lab >= 0:
+            order[pos[lab]] = i
+            g[pos[lab]] = group[lab]
+            pos[lab] += 1
+    return order, starts, g
 
 
 def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
     """Moments of each group (few groups): one 5x5 Gram matrix A A^T per group
     with columns A = (q, |q|^2, 1), q = p - ref, by a matrix product. A is
     laid out (5, N), contiguous per moment, for fast row operations."""
-    A = np.empty((5, P.shape[0]))
-    q = A[0:3]
-    _minus_group_rows(P, ref, starts, g, out=q.T)
+    A = _moment_rows(P, ref, g)
     ends = np.append(starts[1:], P.shape[0])
-    np.einsum("ij,ij->j", q, q, out=A[3])
-    A[4] = 1.0
     G = np.empty((starts.size, 5, 5))
     for k in range(starts.size):
         Ak = A[:, starts[k] : ends[k]]
@@ -205,8 +243,8 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     )
     s2_res = np.maximum(rss, 0.0) / np.maximum(n - 4.0, 1.0)
     center_std = np.sqrt(np.maximum(s2_res * np.trace(M_inv[:, :3, :3], axis1=1, axis2=2), 0.0))
-    d = _minus_group_rows(P, center, starts, g)
-    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    dist = np.empty(P.shape[0])
+    _row_distances(P, center, g, np.ones(k_groups, dtype=np.bool_), dist)
     geo = dist - radius[g]
     rms = np.sqrt(np.add.reduceat(geo * geo, starts) / n)
     return valid, center, radius, rms, center_std, dist, centroid
@@ -290,6 +328,11 @@ def group_by_label(points: np.ndarray, labels: np.ndarray):
         Label of each row of ``P``.
     """
     points, labels = np.asarray(points, dtype=np.float64), np.asarray(labels)
+    top = int(labels.max()) + 1 if labels.size else 0
+    if top <= 4 * labels.size + 16:
+        order, starts, g = _label_order(labels.astype(np.int64, copy=False), top)
+        return points.take(order, axis=0), starts, g
+    # Sparse labels (far above N): a comparison sort.
     keep = np.flatnonzero(labels >= 0)
     order = keep[np.argsort(labels[keep], kind="stable")]
     lab = labels[order]
@@ -321,10 +364,8 @@ def _grouped_spheres(
         dist = np.empty(P.shape[0])
         accept = np.zeros(n.size, dtype=bool)
     # Distances to the centroid only for the clusters that fall back to it.
-    rej = ~accept[g]
-    if rej.any():
-        dc = P[rej] - centroid[g[rej]]
-        dist[rej] = np.sqrt(np.einsum("ij,ij->i", dc, dc))
+    if not accept.all():
+        _row_distances(P, centroid, g, ~accept, dist)
     extent = np.maximum.reduceat(dist, starts)
     reach = np.where(accept, np.maximum(extent, radius), extent)
     out = []
