@@ -11,8 +11,8 @@ rounded to a fixed quantum and ties go to the lowest candidate index
 The pruning of Table 1 walks the ranked list and returns the first candidate
 whose flight passes the check. It is done lazily and exactly:
 
-* the 4096 best keys are extracted with a partition and sorted; the rest
-  is sorted only if none of them passes;
+* the keys are put in buckets of equal key range by one counting pass, and
+  a bucket is sorted only when the search reaches it;
 * the ranked candidates are then visited one by one by a compiled loop
   (numba, cached), which stops at the first that passes. Each is first
   screened: the squared distance to an obstacle along the flight is a
@@ -63,6 +63,10 @@ _MAX_KEY = 2**62
 
 _NEWTON_STEPS = 1
 """Newton steps from the linearised closest approach in the screen."""
+
+_BUCKET_SIZE = 64
+"""Mean candidates per bucket of the lazy ranked order (one sort per bucket
+the search reaches)."""
 
 
 def unit_rows(x: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
@@ -156,7 +160,24 @@ def ranking_keys(score: np.ndarray, quantum: float) -> np.ndarray:
     top = float(score.max())
     # Coarsen the quantum only for absurdly large scores, so keys never overflow.
     q = max(quantum, top * (n + 1) / _MAX_KEY)
+    if math.isfinite(top) and score.dtype == np.float64:
+        keys = np.empty(n, dtype=np.int64)
+        if _keys_into(score, q, keys):
+            return keys
     return np.rint(score / q).astype(np.int64) * n + np.arange(n, dtype=np.int64)
+
+
+@njit(cache=True)
+def _keys_into(score: np.ndarray, q: float, out: np.ndarray) -> bool:
+    """``out = rint(score / q) * N + index`` in one pass (False, ``out`` partly
+    written, if some score is not finite or negative)."""
+    n = score.size
+    for i in range(n):
+        x = np.rint(score[i] / q)
+        if not (x >= 0.0 and x < 9.2e18):
+            return False
+        out[i] = np.int64(x) * n + i
+    return True
 
 
 def iter_ranked_chunks(keys: np.ndarray, first: int = 4096) -> Iterator[tuple[int, np.ndarray]]:
@@ -337,30 +358,60 @@ rejection, the full screen (possibly tightened by a stopped exact check), exact.
 
 
 @njit(cache=True)
-def _first_pass(order, X, Y, Z, r, obs, v_avg, step, source, bound, state) -> int:
-    """Position in ``order`` of the first candidate whose flight passes, or -1.
+def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last):
+    """Check candidate ``i`` (screen, then the exact check if it survives):
+    (passes, obstacle to screen first next time). Its upper bound on the
+    clearance goes to ``bound[i]``, the bound's kind to ``state[i]``."""
+    own = source[i] if source.size else -1
+    ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, True)
+    bound[i] = ub
+    state[i] = _SCREENED if complete else _PARTIAL
+    if ub <= 0.0:
+        return False, (arg if arg != own else last)
+    c, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, True)
+    bound[i] = min(ub, c)
+    if complete:
+        state[i] = _EXACT
+        return c > 0.0, last
+    return False, last
 
-    Every candidate visited gets an upper bound on its clearance in ``bound``
-    and its kind in ``state``. Consecutive candidates in rank order are
-    usually rejected by the same obstacle, so it is tried first."""
+
+@njit(cache=True)
+def _ranked_first_pass(keys, X, Y, Z, r, obs, v_avg, step, source, bound, state):
+    """The first candidate in ascending key order whose flight passes: (rank,
+    candidate), or (-1, -1). Every candidate visited gets an upper bound on its
+    clearance in ``bound`` and its kind in ``state`` (:func:`_visit`);
+    consecutive candidates in rank order are usually rejected by the same
+    obstacle, so it is screened first.
+
+    The keys are distributed into about N / 64 buckets of equal key range by a
+    counting sort (one pass); a bucket is sorted only when the search reaches
+    it. Keys end in the candidate index (``key % N``), so sorting their values
+    gives the order."""
+    n = keys.size
+    kmin, kmax = keys.min(), keys.max()
+    n_b = max(1, n // _BUCKET_SIZE)
+    width = (kmax - kmin) // n_b + 1
+    start = np.zeros(n_b + 1, dtype=np.int64)
+    for k in keys:
+        start[(k - kmin) // width + 1] += 1
+    for b in range(n_b):
+        start[b + 1] += start[b]
+    fill = start[:n_b].copy()
+    bucketed = np.empty(n, dtype=np.int64)
+    for k in keys:
+        b = (k - kmin) // width
+        bucketed[fill[b]] = k
+        fill[b] += 1
     last = -1
-    for m in range(order.size):
-        i = order[m]
-        own = source[i] if source.size else -1
-        ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, True)
-        bound[i] = ub
-        state[i] = _SCREENED if complete else _PARTIAL
-        if ub <= 0.0:
-            if arg != own:
-                last = arg
-            continue
-        c, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, True)
-        bound[i] = min(ub, c)
-        if complete:
-            state[i] = _EXACT
-            if c > 0.0:
-                return m
-    return -1
+    for b in range(n_b):
+        seg = np.sort(bucketed[start[b] : start[b + 1]])
+        for m in range(seg.size):
+            i = seg[m] % n
+            ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last)
+            if ok:
+                return start[b] + m, i
+    return -1, -1
 
 
 @njit(cache=True)
@@ -587,11 +638,9 @@ def first_passing(
     bound = np.full(n, np.inf)  # upper bounds on clearance, of the kind in `state`
     state = np.full(n, _PARTIAL, dtype=np.int8)
     args = checker._args()
-    for start, chunk in iter_ranked_chunks(keys):
-        m = _first_pass(chunk, *args, checker._source, bound, state)
-        if m >= 0:
-            i = int(chunk[m])
-            return SelectionResult(i, True, start + m, float(bound[i]))
+    rank, i = _ranked_first_pass(keys, *args, checker._source, bound, state)
+    if rank >= 0:
+        return SelectionResult(int(i), True, int(rank), float(bound[i]))
     if not find_best:
         return SelectionResult(None, False, n, -np.inf)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound

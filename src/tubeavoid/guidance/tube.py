@@ -80,6 +80,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -178,13 +179,18 @@ class _Circles:
         rows[:, 0] = 2.0 * (cg[0] * self.d1[0] + cg[1] * self.d1[1] + cg[2] * self.d1[2])
         rows[:, 1] = 2.0 * (cg[0] * self.d2[0] + cg[1] * self.d2[1] + cg[2] * self.d2[2])
         rows[:, 2] = cg[0] * cg[0] + cg[1] * cg[1] + cg[2] * cg[2] + self.radii * self.radii
-        return np.sqrt(np.maximum(rows @ _trig(n_phi), 0.0)).reshape(-1)  # eq. (11)
+        d2 = rows @ _trig(n_phi)
+        np.maximum(d2, 0.0, out=d2)
+        return np.sqrt(d2, out=d2).reshape(-1)  # eq. (11)
 
 
+@lru_cache(maxsize=8)
 def _trig(n_phi: int) -> np.ndarray:
-    """Rows cos(phi), sin(phi), 1 over the phi grid, (3, n_phi)."""
+    """Rows cos(phi), sin(phi), 1 over the phi grid, (3, n_phi), read-only."""
     phi = phi_grid(n_phi)
-    return np.stack([np.cos(phi), np.sin(phi), np.ones(n_phi)])
+    out = np.stack([np.cos(phi), np.sin(phi), np.ones(n_phi)])
+    out.setflags(write=False)
+    return out
 
 
 def _unit_or_up(x: np.ndarray) -> np.ndarray:
