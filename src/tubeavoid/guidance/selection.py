@@ -11,8 +11,8 @@ rounded to a fixed quantum and ties go to the lowest candidate index
 The pruning of Table 1 walks the ranked list and returns the first candidate
 whose flight passes the check. It is done lazily and exactly:
 
-* the keys are put in buckets of equal key range by one counting pass, and
-  a bucket is sorted only when the search reaches it;
+* the keys are sorted (numpy's vectorised sort of the int64 key values,
+  which end in the candidate index);
 * the ranked candidates are then visited one by one by a compiled loop
   (numba, cached), which stops at the first that passes. Each is first
   screened: the squared distance to an obstacle along the flight is a
@@ -64,9 +64,8 @@ _MAX_KEY = 2**62
 _NEWTON_STEPS = 1
 """Newton steps from the linearised closest approach in the screen."""
 
-_BUCKET_SIZE = 64
-"""Mean candidates per bucket of the lazy ranked order (one sort per bucket
-the search reaches)."""
+_BLOCK = 256
+"""Candidates whose own-obstacle screens are computed together (vectorised)."""
 
 
 def unit_rows(x: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
@@ -377,40 +376,67 @@ def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last):
 
 
 @njit(cache=True)
-def _ranked_first_pass(keys, X, Y, Z, r, obs, v_avg, step, source, bound, state):
-    """The first candidate in ascending key order whose flight passes: (rank,
-    candidate), or (-1, -1). Every candidate visited gets an upper bound on its
-    clearance in ``bound`` and its kind in ``state`` (:func:`_visit`);
-    consecutive candidates in rank order are usually rejected by the same
-    obstacle, so it is screened first.
+def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
+    """:func:`_screen_one` of each candidate ``idx[m]`` against its own obstacle
+    (``source``; obstacle 0 if there is no source), into ``out[m]``: the same
+    arithmetic written as one branch-free loop, which the compiler vectorises."""
+    for m in range(idx.size):
+        i = idx[m]
+        o = obs[source[i] if source.size else 0]
+        w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
+        dvp = o[0] * w0 + o[1] * w1 + o[2] * w2
+        vvp = o[3] * w0 + o[4] * w1 + o[5] * w2
+        avp = o[6] * w0 + o[7] * w1 + o[8] * w2
+        c1 = 2.0 * (dvp - o[9])
+        c2 = vv - 2.0 * vvp + o[10]
+        c3 = o[11] - avp
+        c0, c4, da = o[12], o[13], o[14]
+        t = (c1 * -0.5) / (c2 + da + 1e-300)
+        t = min(max(t, 0.0), t_go)
+        for _ in range(_NEWTON_STEPS):
+            g = ((2.0 * c4 * t + 1.5 * c3) * t + c2) * t + 0.5 * c1
+            dg = (6.0 * c4 * t + 3.0 * c3) * t + c2
+            t = t - (g / dg if dg > 1e-12 else 0.0)
+            t = min(max(t, 0.0), t_go)
+        k = np.rint(t * (1.0 / step))
+        f = np.inf
+        for off in (-1.0, 0.0, 1.0):
+            tk = min(max(k + off, 0.0) * step, t_go)
+            f = min(f, _horner(c0, c1, c2, c3, c4, tk))
+        out[m] = math.sqrt(max(f, 0.0)) - o[15]
 
-    The keys are distributed into about N / 64 buckets of equal key range by a
-    counting sort (one pass); a bucket is sorted only when the search reaches
-    it. Keys end in the candidate index (``key % N``), so sorting their values
-    gives the order."""
-    n = keys.size
-    kmin, kmax = keys.min(), keys.max()
-    n_b = max(1, n // _BUCKET_SIZE)
-    width = (kmax - kmin) // n_b + 1
-    start = np.zeros(n_b + 1, dtype=np.int64)
-    for k in keys:
-        start[(k - kmin) // width + 1] += 1
-    for b in range(n_b):
-        start[b + 1] += start[b]
-    fill = start[:n_b].copy()
-    bucketed = np.empty(n, dtype=np.int64)
-    for k in keys:
-        b = (k - kmin) // width
-        bucketed[fill[b]] = k
-        fill[b] += 1
+
+@njit(cache=True)
+def _ranked_first_pass(sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state):
+    """The first candidate in ascending key order whose flight passes: (rank,
+    candidate), or (-1, -1). Keys end in the candidate index (``key % N``), so
+    the sorted key values give the order. Every candidate visited gets an
+    upper bound on its clearance in ``bound`` and its kind in ``state``.
+
+    Candidates are taken in blocks: their own-obstacle screens first, in one
+    vectorised loop, then one by one in rank order (:func:`_visit` for those
+    the own screen does not reject; consecutive candidates are usually
+    rejected by the same obstacle, so it is screened first)."""
+    n = sorted_keys.size
+    own_first = source.size > 0 or obs.shape[0] == 1
+    idx = np.empty(_BLOCK, dtype=np.int64)
+    own = np.empty(_BLOCK)
     last = -1
-    for b in range(n_b):
-        seg = np.sort(bucketed[start[b] : start[b + 1]])
-        for m in range(seg.size):
-            i = seg[m] % n
+    for s0 in range(0, n, _BLOCK):
+        b = min(n, s0 + _BLOCK) - s0
+        for m in range(b):
+            idx[m] = sorted_keys[s0 + m] % n
+        if own_first:
+            _own_bounds(idx[:b], X, Y, Z, r, obs, v_avg, step, source, own)
+        for m in range(b):
+            i = idx[m]
+            if own_first and own[m] <= 0.0:
+                bound[i] = own[m]
+                state[i] = _SCREENED
+                continue
             ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last)
             if ok:
-                return start[b] + m, i
+                return s0 + m, i
     return -1, -1
 
 
@@ -638,7 +664,7 @@ def first_passing(
     bound = np.full(n, np.inf)  # upper bounds on clearance, of the kind in `state`
     state = np.full(n, _PARTIAL, dtype=np.int8)
     args = checker._args()
-    rank, i = _ranked_first_pass(keys, *args, checker._source, bound, state)
+    rank, i = _ranked_first_pass(np.sort(keys), *args, checker._source, bound, state)
     if rank >= 0:
         return SelectionResult(int(i), True, int(rank), float(bound[i]))
     if not find_best:
