@@ -100,8 +100,14 @@ def bound_point_sets(
     """
     if not sets:
         return []
-    lab = np.repeat(np.arange(len(sets)), [s.shape[0] for s in sets])
-    P, starts, g = group_by_label(np.concatenate(sets), lab)
+    sizes = np.array([s.shape[0] for s in sets], dtype=np.int64)
+    g = np.repeat(np.arange(len(sets), dtype=np.int64), sizes)
+    P = np.concatenate(sets).astype(np.float64, copy=False)
+    if np.all(sizes > 0):
+        # Already grouped in label order: what group_by_label would return.
+        starts = np.concatenate([[0], np.cumsum(sizes[:-1])])
+    else:
+        P, starts, g = group_by_label(P, g)
     return _spheres_grouped(P, starts, g, params, sensor_origin)
 
 
