@@ -146,3 +146,44 @@ def test_escape_point_is_radial_and_outside():
     # At the centre of a static sphere: straight up (-z in NED).
     e = escape_point(np.zeros(3), P, V, R, margin=0.5)
     assert np.allclose(e, [0.0, 0.0, -2.5])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.booleans())
+def test_first_passing_matches_the_exact_check_in_rank_order(seed, n_obs, with_source):
+    """The compiled lazy search (vectorised own-obstacle screens, then the exact
+    check) returns what a plain walk of the exact clearances in key order
+    gives: the first passing candidate and its rank, or, when none passes, the
+    largest clearance (lowest key among ties within CLEARANCE_TIE_M)."""
+    from tubeavoid.guidance.selection import CLEARANCE_TIE_M
+
+    r, targets, P, V, A, R = _scene(seed, n_obs=n_obs, m=700)
+    rng = np.random.default_rng(seed)
+    score = np.round(rng.uniform(0, 5, targets.shape[0]), 4)  # many ties in score
+    keys = ranking_keys(score, 1e-6)
+    source = rng.integers(0, n_obs, targets.shape[0]) if with_source else None
+    checker = FlightChecker(r, np.ascontiguousarray(targets.T), P, V, A, R, 3.4, 0.05, source)
+    exact = path_clearances(r, targets, P, V, A, R, 3.4, 0.05)
+    order = np.argsort(keys)
+    passing = order[exact[order] > 0.0]
+    res = first_passing(keys, checker)
+    if passing.size:
+        assert res.passed and res.index == passing[0]
+        assert res.n_rejected == int(np.flatnonzero(order == passing[0])[0])
+        assert res.clearance == exact[res.index]
+        assert first_passing(keys, checker, find_best=False).index == res.index
+    else:
+        ties = np.flatnonzero(exact >= exact.max() - CLEARANCE_TIE_M)
+        assert not res.passed and res.index == ties[np.argmin(keys[ties])]
+        assert res.clearance == exact[res.index] and res.n_rejected == keys.size
+        none = first_passing(keys, checker, find_best=False)
+        assert none.index is None and not none.passed
+
+
+@pytest.mark.parametrize("n", [1, 7, 5000])
+def test_ranking_keys_compiled_pass_equals_the_formula(n):
+    rng = np.random.default_rng(n)
+    score = rng.uniform(0.0, 60.0, n)
+    score[::3] = np.round(score[::3], 5)
+    want = np.rint(score / 1e-6).astype(np.int64) * n + np.arange(n)
+    assert np.array_equal(ranking_keys(score, 1e-6), want)

@@ -13,6 +13,7 @@ from tubeavoid.perception import (
     bounding_spheres,
     cluster_points,
     fit_sphere,
+    group_by_label,
     surface_fragment_groups,
 )
 
@@ -183,3 +184,24 @@ def test_gram_and_reduceat_moments_give_the_same_fits(monkeypatch):
         assert abs(a.fit_radius - b.fit_radius) < 1e-10
         assert abs(a.radius - b.radius) < 1e-10
         assert np.allclose(a.center, c, atol=1e-9) and abs(a.fit_radius - r) < 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 30), st.booleans())
+def test_group_by_label_is_a_stable_sort_by_label(seed, n_labels, sparse):
+    """The compiled counting sort (and the comparison sort for labels far above
+    N) give the stable order by label, rows labelled -1 dropped, absent labels
+    skipped in the group numbers."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 400))
+    labels = rng.integers(-1, n_labels, n) * (10**7 if sparse else 1)
+    labels[labels < 0] = -1
+    pts = rng.normal(size=(n, 3))
+    P, starts, g = group_by_label(pts, labels)
+    keep = np.flatnonzero(labels >= 0)
+    order = keep[np.argsort(labels[keep], kind="stable")]
+    assert np.array_equal(P, pts[order])
+    lab = labels[order]
+    assert np.array_equal(starts, np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])[: len(starts)])
+    assert np.array_equal(g, np.unique(lab, return_inverse=True)[1].ravel())
+    assert starts.size == np.unique(lab).size

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tubeavoid.tracking.association import associate, classify_cl, trajectory_samples
 
@@ -181,3 +183,46 @@ def test_within_reach_of_no_points_is_empty():
 
     got = _within_reach(np.zeros((0, 3)), np.zeros((6, 3)), 1.0)
     assert got.shape == (0,) and got.dtype == bool
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 8))
+def test_within_reach_is_the_pairwise_distance_test(seed, n_samples):
+    """The compiled reach test gives min_s |p - s| <= reach pair by pair, also
+    for points placed exactly at the reach of a sample."""
+    from tubeavoid.tracking.association import _within_reach
+
+    rng = np.random.default_rng(seed)
+    samples = rng.uniform(-5.0, 5.0, (n_samples, 3))
+    pts = rng.uniform(-8.0, 8.0, (500, 3))
+    u = rng.normal(size=(50, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    pts[:50] = samples[rng.integers(0, n_samples, 50)] + 2.5 * u  # on the boundary
+    d2 = ((pts[:, None, :] - samples[None, :, :]) ** 2).sum(axis=2)
+    want = (d2 <= 2.5 * 2.5).any(axis=1)
+    got = _within_reach(pts, samples, 2.5)
+    # Exactly on the boundary the rounding of |p - s|^2 decides; elsewhere it must agree.
+    clear = np.abs(np.sqrt(d2.min(axis=1)) - 2.5) > 1e-9
+    assert np.array_equal(got[clear], want[clear])
+    assert got.dtype == bool and got.shape == (500,)
+    assert not _within_reach(np.zeros((0, 3)), samples, 1.0).size
+
+
+def test_shared_cluster_points_go_to_the_nearest_predicted_surface():
+    """Two tracks reaching one cluster: every point goes to the track whose
+    predicted surface (radius rho about the centre now) is nearest; a point
+    only one track reaches goes to that one."""
+    from tubeavoid.tracking.association import _nearest_surface
+
+    rng = np.random.default_rng(3)
+    now = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
+    rho = np.array([1.0, 1.5])
+    pts = rng.uniform(-2.0, 5.0, (400, 3))
+    within = rng.random((400, 2)) < 0.8
+    pick, reached = _nearest_surface(pts, now, rho, within)
+    surf = np.abs(np.linalg.norm(pts[:, None, :] - now[None], axis=2) - rho)
+    want = np.argmin(np.where(within, surf, np.inf), axis=1)
+    assert np.array_equal(reached, within.any(axis=1))
+    assert np.array_equal(pick[reached], want[reached])
+    only_second = within[:, 1] & ~within[:, 0]
+    assert np.all(pick[only_second] == 1)
