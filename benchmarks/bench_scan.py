@@ -28,10 +28,10 @@ Run: ``python benchmarks/bench_scan.py [--repeat 5] [--save F | --load F] [--no-
    * ``other``: the rest of the step (input checks, fragment merging, the
      Kalman filters, track snapshots, prediction of the estimates).
 
-   Per scan the best of the repeats is kept (the machine is shared: the best
-   is the figure least disturbed by other load), then the median, p99 and max
-   over the scans are printed, with the point count of the largest scan and
-   of the slowest one.
+   Per scan the repeat with the least total is kept, with its stage split
+   (the machine is shared: the best is the figure least disturbed by other
+   load), then the median, p99 and max over the scans are printed, with the
+   point count of the largest scan and of the slowest one.
 4. Anchors (optional, ``bench`` extra): the largest scan of each recording is
    clustered by the anchors of ``benchmarks/bench_clustering.py`` (scipy
    single linkage up to 10k points, cKDTree + connected components, sklearn
@@ -168,8 +168,9 @@ class _Stages:
 
 
 def replay(rec: dict, algorithm: str, repeat: int):
-    """Per-step times (best of ``repeat``), (S, 1 + len(STAGES)) s: total, stages;
-    the setpoints of the last repeat; whether all repeats gave the same ones."""
+    """Per-step times of the repeat with the least total, (S, 1 + len(STAGES))
+    s: total, stages; the setpoints of the last repeat; whether all repeats
+    gave the same ones."""
     calls = rec["calls"]
     best = np.full((len(calls), 1 + len(STAGES)), np.inf)
     setpoints, stable = None, True
@@ -189,8 +190,10 @@ def replay(rec: dict, algorithm: str, repeat: int):
         if setpoints is not None and not np.array_equal(setpoints, sps):
             stable = False
         setpoints = sps
-        # Best of the repeats per scan, total and stages alike.
-        np.minimum(best, times, out=best)
+        # Per scan, the repeat with the least total, with its own stage split
+        # (taking each stage's own minimum would push the noise into "other").
+        faster = times[:, 0] < best[:, 0]
+        best[faster] = times[faster]
     return best, setpoints, stable
 
 
@@ -280,8 +283,8 @@ def main() -> None:
         for t, pts, pos, vel, goal, origin, ts, _ in warm["calls"][:40]:
             av.step(t, pts, pos, vel, goal, origin, scan_time_s=ts)
 
-    print(f"\nper-scan wall time, ms: best of {args.repeat} replays per scan, then "
-          "median / p99 / max over the scans")  # fmt: skip
+    print(f"\nper-scan wall time, ms: best of {args.repeat} replays per scan (its stage "
+          "split), then median / p99 / max over the scans")  # fmt: skip
     head = (f"{'scans':>10} {'replay':>9} {'steps':>6} {'max N':>6} {'N@slow':>6} "
             f"{'setpoints':>10} | {'total med':>9} {'p99':>6} {'max':>6} |")  # fmt: skip
     for s in STAGES + ("other",):

@@ -231,9 +231,9 @@ def _flight(x: float, y: float, z: float, r: np.ndarray, v_avg: float):
 
 
 @njit(cache=True, inline="always")
-def _coefficients(j: int, w0: float, w1: float, w2: float, vv: float, obs: np.ndarray):
-    """Quartic coefficients c1, c2, c3 of the squared distance to obstacle ``j``."""
-    o = obs[j]
+def _coefficients(o: np.ndarray, w0: float, w1: float, w2: float, vv: float):
+    """Quartic coefficients c1, c2, c3 of the squared distance to the obstacle of
+    row ``o`` of the checker's table."""
     dvp = o[0] * w0 + o[1] * w1 + o[2] * w2
     vvp = o[3] * w0 + o[4] * w1 + o[5] * w2
     avp = o[6] * w0 + o[7] * w1 + o[8] * w2
@@ -243,13 +243,14 @@ def _coefficients(j: int, w0: float, w1: float, w2: float, vv: float, obs: np.nd
     return c1, c2, c3
 
 
-@njit(cache=True)
-def _screen_one(j: int, c1: float, c2: float, c3: float, t_go: float, obs: np.ndarray,
+@njit(cache=True, inline="always")
+def _screen_one(o: np.ndarray, w0: float, w1: float, w2: float, vv: float, t_go: float,
                 step: float) -> float:  # fmt: skip
-    """Upper bound on the clearance from obstacle ``j``: the quartic at the three
-    grid samples nearest its closest approach (linearised, then Newton steps)."""
-    o = obs[j]
-    c0, c4, da, radius = o[12], o[13], o[14], o[15]
+    """Upper bound on the clearance from the obstacle of row ``o``: the quartic
+    at the three grid samples nearest its closest approach (linearised, then
+    Newton steps). Branch-free, so that a loop of it vectorises."""
+    c1, c2, c3 = _coefficients(o, w0, w1, w2, vv)
+    c0, c4, da = o[12], o[13], o[14]
     # Closest approach of the linearised motion D + t W (W = 0 gives c1 = 0, t = 0).
     t = (c1 * -0.5) / (c2 + da + 1e-300)
     t = min(max(t, 0.0), t_go)
@@ -257,24 +258,24 @@ def _screen_one(j: int, c1: float, c2: float, c3: float, t_go: float, obs: np.nd
     for _ in range(_NEWTON_STEPS):
         g = ((2.0 * c4 * t + 1.5 * c3) * t + c2) * t + 0.5 * c1
         dg = (6.0 * c4 * t + 3.0 * c3) * t + c2
-        if dg > 1e-12:
-            t = t - g / dg
+        t = t - (g / dg if dg > 1e-12 else 0.0)
         t = min(max(t, 0.0), t_go)
     k = np.rint(t * (1.0 / step))
     f = np.inf
     for off in (-1.0, 0.0, 1.0):
         tk = min(max(k + off, 0.0) * step, t_go)
         f = min(f, _horner(c0, c1, c2, c3, c4, tk))
-    return math.sqrt(max(f, 0.0)) - radius
+    return math.sqrt(max(f, 0.0)) - o[15]
 
 
 @njit(cache=True)
-def _exact_one(j: int, c1: float, c2: float, c3: float, t_go: float, obs: np.ndarray,
+def _exact_one(o: np.ndarray, w0: float, w1: float, w2: float, vv: float, t_go: float,
                step: float, stop: bool) -> float:  # fmt: skip
-    """Clearance from obstacle ``j`` over every check sample ``min(k step, t_go)``;
-    with ``stop``, the clearance at the first sample found within r_s (an upper
-    bound on the exact value, <= 0) as soon as there is one."""
-    o = obs[j]
+    """Clearance from the obstacle of row ``o`` over every check sample
+    ``min(k step, t_go)``; with ``stop``, the clearance at the first sample
+    found within r_s (an upper bound on the exact value, <= 0) as soon as
+    there is one."""
+    c1, c2, c3 = _coefficients(o, w0, w1, w2, vv)
     c0, c4, radius = o[12], o[13], o[15]
     r2 = radius * radius
     n_s = int(math.floor(t_go / step)) + 2
@@ -300,8 +301,7 @@ def _screen(i: int, X, Y, Z, r, obs, v_avg, step, own: int, first: int, stop: bo
     w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
     best, arg = np.inf, -1
     if own >= 0:
-        c1, c2, c3 = _coefficients(own, w0, w1, w2, vv, obs)
-        best, arg = _screen_one(own, c1, c2, c3, t_go, obs, step), own
+        best, arg = _screen_one(obs[own], w0, w1, w2, vv, t_go, step), own
         if best <= 0.0:
             return best, arg, True
     n = obs.shape[0]
@@ -309,8 +309,7 @@ def _screen(i: int, X, Y, Z, r, obs, v_avg, step, own: int, first: int, stop: bo
         j = first if m < 0 else m
         if j < 0 or j == own or (m >= 0 and j == first):
             continue
-        c1, c2, c3 = _coefficients(j, w0, w1, w2, vv, obs)
-        b = _screen_one(j, c1, c2, c3, t_go, obs, step)
+        b = _screen_one(obs[j], w0, w1, w2, vv, t_go, step)
         if b < best:
             best, arg = b, j
         if stop and best <= 0.0:
@@ -331,8 +330,7 @@ def _exact(i: int, X, Y, Z, r, obs, v_avg, step, first: int, stop: bool):
         j = first if m < 0 else m
         if j < 0 or (m >= 0 and j == first):
             continue
-        c1, c2, c3 = _coefficients(j, w0, w1, w2, vv, obs)
-        best = min(best, _exact_one(j, c1, c2, c3, t_go, obs, step, stop))
+        best = min(best, _exact_one(obs[j], w0, w1, w2, vv, t_go, step, stop))
         if stop and best <= 0.0:
             return best, False
     return best, True
@@ -378,32 +376,12 @@ def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last):
 @njit(cache=True)
 def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
     """:func:`_screen_one` of each candidate ``idx[m]`` against its own obstacle
-    (``source``; obstacle 0 if there is no source), into ``out[m]``: the same
-    arithmetic written as one branch-free loop, which the compiler vectorises."""
+    (``source``; obstacle 0 if there is no source), into ``out[m]``: one loop
+    over a block, which the compiler vectorises."""
     for m in range(idx.size):
         i = idx[m]
-        o = obs[source[i] if source.size else 0]
         w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
-        dvp = o[0] * w0 + o[1] * w1 + o[2] * w2
-        vvp = o[3] * w0 + o[4] * w1 + o[5] * w2
-        avp = o[6] * w0 + o[7] * w1 + o[8] * w2
-        c1 = 2.0 * (dvp - o[9])
-        c2 = vv - 2.0 * vvp + o[10]
-        c3 = o[11] - avp
-        c0, c4, da = o[12], o[13], o[14]
-        t = (c1 * -0.5) / (c2 + da + 1e-300)
-        t = min(max(t, 0.0), t_go)
-        for _ in range(_NEWTON_STEPS):
-            g = ((2.0 * c4 * t + 1.5 * c3) * t + c2) * t + 0.5 * c1
-            dg = (6.0 * c4 * t + 3.0 * c3) * t + c2
-            t = t - (g / dg if dg > 1e-12 else 0.0)
-            t = min(max(t, 0.0), t_go)
-        k = np.rint(t * (1.0 / step))
-        f = np.inf
-        for off in (-1.0, 0.0, 1.0):
-            tk = min(max(k + off, 0.0) * step, t_go)
-            f = min(f, _horner(c0, c1, c2, c3, c4, tk))
-        out[m] = math.sqrt(max(f, 0.0)) - o[15]
+        out[m] = _screen_one(obs[source[i] if source.size else 0], w0, w1, w2, vv, t_go, step)
 
 
 @njit(cache=True)
