@@ -289,3 +289,29 @@ def test_screen_rejects_detection_grids_beyond_its_limits(kw, message):
     with pytest.raises(ValueError, match=message):
         screen_threats(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), [ob], **kw)
     assert MAX_DETECT_SAMPLES >= 401  # Table 1's grid fits
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_first_collision_times_equal_the_sampled_definition(seed):
+    """The compiled search gives, for every obstacle, the first grid time of
+    eq. (4) evaluated sample by sample (distance <= r_s), NaN if none."""
+    rng = np.random.default_rng(seed)
+    n = 12
+    r, v = rng.normal(0, 3, 3), rng.normal(0, 3, 3)
+    P, V = rng.uniform(-30, 30, (n, 3)), rng.normal(0, 4, (n, 3))
+    A, R = rng.normal(0, 1, (n, 3)), rng.uniform(1, 8, n)
+    # Half of them meet the UAV's straight path at a time within the horizon.
+    tc = rng.uniform(1.0, 15.0, n // 2)
+    A[: n // 2] = 0.0
+    P[: n // 2] = r + tc[:, None] * (v - V[: n // 2]) + rng.normal(0, 0.5, (n // 2, 3))
+    t = np.arange(401) * 0.05
+    want = np.full(n, np.nan)
+    for j in range(n):
+        c = P[j] + t[:, None] * V[j] + 0.5 * t[:, None] ** 2 * A[j]
+        hit = np.flatnonzero(np.linalg.norm(r + t[:, None] * v - c, axis=1) <= R[j])
+        if hit.size:
+            want[j] = t[hit[0]]
+    got = first_collision_times(r, v, P, V, A, R, 0.05, 20.0)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    assert np.allclose(got[~np.isnan(want)], want[~np.isnan(want)], rtol=0, atol=1e-12)
+    assert np.isfinite(want).sum() >= n // 2

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.types import ObstacleEstimate
 
@@ -246,21 +247,43 @@ def first_collision_times(
     ndarray, shape (n,)
         t1 - t0 in s for each obstacle on a collision course, NaN otherwise.
     """
+    P = np.ascontiguousarray(P, dtype=np.float64).reshape(-1, 3)
     n = P.shape[0]
     if n == 0:
         return np.zeros(0)
-    t = time_grid(step, horizon)
-    # Squared distance UAV - obstacle on the grid, (n, T): eq. (3) minus eq. (2),
-    # accumulated per component (contiguous rows are much faster than (n, T, 3)).
-    d0, w = r - P, v - V
-    sq = np.zeros((n, t.shape[0]))
-    for k in range(3):
-        rel = d0[:, k, None] + t[None, :] * w[:, k, None] - (0.5 * t * t)[None, :] * A[:, k, None]
-        sq += rel * rel
-    hit = sq <= (R * R)[:, None]  # eq. (4)
-    any_hit = hit.any(axis=1)
-    first = np.argmax(hit, axis=1)
-    return np.where(any_hit, t[first], np.nan)
+    out = np.empty(n)
+    _first_hits(
+        np.ascontiguousarray(r, dtype=np.float64).reshape(3),
+        np.ascontiguousarray(v, dtype=np.float64).reshape(3),
+        P,
+        np.ascontiguousarray(V, dtype=np.float64).reshape(n, 3),
+        np.ascontiguousarray(A, dtype=np.float64).reshape(n, 3),
+        np.ascontiguousarray(R, dtype=np.float64).reshape(n),
+        time_grid(step, horizon),
+        out,
+    )
+    return out
+
+
+@njit(cache=True)
+def _first_hits(r, v, P, V, A, R, t, out) -> None:
+    """Eq. (4) per obstacle, compiled: ``out[j]`` is the first ``t[k]`` with
+    ``|(r - P_j) + t (v - V_j) - t^2 A_j / 2|^2 <= R_j^2`` (eq. 3 minus eq. 2),
+    NaN if none; the search stops at the first hit."""
+    for j in range(P.shape[0]):
+        d0, d1, d2 = r[0] - P[j, 0], r[1] - P[j, 1], r[2] - P[j, 2]
+        w0, w1, w2 = v[0] - V[j, 0], v[1] - V[j, 1], v[2] - V[j, 2]
+        r2 = R[j] * R[j]
+        out[j] = np.nan
+        for k in range(t.size):
+            tk = t[k]
+            h = 0.5 * tk * tk
+            e0 = d0 + tk * w0 - h * A[j, 0]
+            e1 = d1 + tk * w1 - h * A[j, 1]
+            e2 = d2 + tk * w2 - h * A[j, 2]
+            if e0 * e0 + e1 * e1 + e2 * e2 <= r2:
+                out[j] = tk
+                break
 
 
 def screen_threats(
