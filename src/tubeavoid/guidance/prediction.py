@@ -130,6 +130,27 @@ def stack_obstacles(
         radius or a value beyond ``limit``, named as e.g. ``obstacles[1].radius``.
     """
     n = len(obstacles)
+    if n:
+        # Fast path: the whole stack at once; anything unusual is left to the
+        # item-by-item checks below, which name the offending value.
+        try:
+            P = np.array([ob.position for ob in obstacles], dtype=float)
+            V = np.array([ob.velocity for ob in obstacles], dtype=float)
+            A = np.array([ob.acceleration for ob in obstacles], dtype=float)
+            R = np.array([float(ob.radius) for ob in obstacles])
+        except (AttributeError, TypeError, ValueError):
+            P = None
+        if (
+            P is not None
+            and P.shape == V.shape == A.shape == (n, 3)
+            and np.isfinite(P).all() and np.isfinite(V).all() and np.isfinite(A).all()
+            and np.isfinite(R).all() and (R > 0.0).all()
+            and (limit is None or (
+                (np.abs(P) <= limit).all() and (np.abs(V) <= limit).all()
+                and (np.abs(A) <= limit).all() and (R <= limit).all()
+            ))
+        ):  # fmt: skip
+            return P, V, A, R
     P = np.empty((n, 3))
     V = np.empty((n, 3))
     A = np.empty((n, 3))
