@@ -34,7 +34,7 @@ several times faster on contiguous rows than on (N, 3) with a tiny last axis.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -387,11 +387,12 @@ def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
 
 
 @njit(cache=True)
-def _ranked_first_pass(sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state):
+def _ranked_first_pass(sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, start):
     """The first candidate in ascending key order whose flight passes: (rank,
     candidate), or (-1, -1). Keys end in the candidate index (``key % N``), so
     the sorted key values give the order. Every candidate visited gets an
-    upper bound on its clearance in ``bound`` and its kind in ``state``.
+    upper bound on its clearance in ``bound`` and its kind in ``state``. The
+    walk begins at rank ``start`` (0: the best-ranked candidate).
 
     Candidates are taken in blocks: their own-obstacle screens first, in one
     vectorised loop, then one by one in rank order (:func:`_visit` for those
@@ -402,7 +403,7 @@ def _ranked_first_pass(sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound,
     idx = np.empty(_BLOCK, dtype=np.int64)
     own = np.empty(_BLOCK)
     last = -1
-    for s0 in range(0, n, _BLOCK):
+    for s0 in range(start, n, _BLOCK):
         b = min(n, s0 + _BLOCK) - s0
         for m in range(b):
             idx[m] = sorted_keys[s0 + m] % n
@@ -614,7 +615,10 @@ class SelectionResult:
 
 
 def first_passing(
-    keys: np.ndarray, checker: FlightChecker, find_best: bool = True
+    keys: np.ndarray,
+    checker: FlightChecker,
+    find_best: bool = True,
+    accept: Callable[[int], float] | None = None,
 ) -> SelectionResult:
     """First candidate in key order whose flight passes the check, found lazily.
 
@@ -627,6 +631,10 @@ def first_passing(
     find_best : bool
         When every candidate fails, search the largest-clearance one (the
         tube's fallback); False returns ``index`` None at once.
+    accept : callable, optional
+        A second check, ``accept(i) -> clearance`` (m), of a candidate that
+        passed this one; a result <= 0 rejects it (its clearance becomes that
+        value) and the walk goes on from the next rank. Default: none.
 
     Returns
     -------
@@ -644,9 +652,19 @@ def first_passing(
     bound = np.full(n, np.inf)  # upper bounds on clearance, of the kind in `state`
     state = np.full(n, _PARTIAL, dtype=np.int8)
     args = checker._args()
-    rank, i = _ranked_first_pass(np.sort(keys), *args, checker._source, bound, state)
-    if rank >= 0:
-        return SelectionResult(int(i), True, int(rank), float(bound[i]))
+    ranked = np.sort(keys)
+    start = 0
+    while True:
+        rank, i = _ranked_first_pass(ranked, *args, checker._source, bound, state, start)
+        if rank < 0:
+            break
+        if accept is None:
+            return SelectionResult(int(i), True, int(rank), float(bound[i]))
+        extra = float(accept(int(i)))
+        bound[i] = min(float(bound[i]), extra)
+        if extra > 0.0:
+            return SelectionResult(int(i), True, int(rank), float(bound[i]))
+        start = int(rank) + 1
     if not find_best:
         return SelectionResult(None, False, n, -np.inf)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound

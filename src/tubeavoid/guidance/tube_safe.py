@@ -172,7 +172,11 @@ class TurnChecker(FlightChecker):
     half the turn); each obstacle follows eq. (2) from now. A candidate that
     passes the straight check gets the smaller of the two clearances (one that
     fails keeps its straight clearance), so the screening bounds stay upper
-    bounds and only the straight check's survivors are flown again.
+    bounds and only the straight check's survivors are flown again. The
+    selection runs the straight check compiled and calls
+    :meth:`turn_clearance_of` on each candidate it passes (``accept`` of
+    :func:`~tubeavoid.guidance.selection.first_passing`); :meth:`clearance`
+    gives the same values for verdicts and logs.
 
     Parameters
     ----------
@@ -205,6 +209,11 @@ class TurnChecker(FlightChecker):
             return base
         base[ok] = np.minimum(base[ok], self._turn_clearance(idx[ok]))
         return base
+
+    def turn_clearance_of(self, i: int) -> float:
+        """Clearance of candidate ``i``'s turning flight, m (the ``accept`` check
+        of :func:`~tubeavoid.guidance.selection.first_passing`)."""
+        return float(self._turn_clearance(np.array([i], dtype=np.intp))[0])
 
     def _relative(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sample times (K,), ``b = r + v t - c(t)`` (K, n, 3) for the vehicle held
@@ -378,9 +387,11 @@ def tube_safe_aiming_point(
                 r0, cand, P0, V0, A, radii, speed, prm.detect_step, source,
                 r_now=r, v_now=v, P_now=P, V_now=V, accel=sp.turn_accel, delay=sp.turn_delay_s,
             )
+            accept = checker.turn_clearance_of
         else:
             checker = FlightChecker(r0, cand, P0, V0, A, radii, speed, prm.detect_step, source)
-        res = first_passing(keys, checker, find_best=last and not exit_fallback)
+            accept = None
+        res = first_passing(keys, checker, find_best=last and not exit_fallback, accept=accept)
         if res.passed:
             fallback = None if i == 0 else ("half_slack" if f > 0.0 else "no_slack")
             break
