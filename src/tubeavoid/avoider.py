@@ -5,11 +5,27 @@
 stages, each a plain call on named data::
 
     points (N, 3) NED
-      -> perception   tubeavoid.perception.perceive      clusters, bounding spheres
+      -> perception   tubeavoid.perception.pipeline.perceive_scene
+                      ground split, clusters, bounding spheres, static parts
       -> tracking     tubeavoid.tracking.TrackManager    CL1..CL6, Kalman filters
       -> prediction   estimates_at                       usable tracks at the decision time (eq. 2)
+                      + static parts                     zero velocity, from the latest scan
       -> guidance     tubeavoid.guidance.registry        tube | cone | ... | none
       -> setpoint     setpoint_for                       aiming point, or the goal
+      -> floor        tubeavoid.guidance.floor           never below the ground + margin
+
+The scene (issue 17): the ground is segmented from each scan's points and
+leaves the clustering; its plane is the floor of the setpoint. Clusters that
+are static structure (poles, walls: no sphere fits them and they are larger
+than ``StructureParams.max_part_radius_m``) are cut into parts of bounded
+radius, and every part is given to guidance as a sphere at rest (zero
+velocity and acceleration) from the latest delivered scan, without a
+Kalman filter: a part's centre moves from scan to scan as the visible surface
+changes with the vehicle's motion, which a filter would read as obstacle
+motion, and a structure needs no convergence period before it is avoided.
+Static parts carry ids from :data:`STATIC_ID_BASE` up (per scan). Scans
+without ground returns and without structure run exactly the paper's
+pipeline.
 
 Usage::
 
@@ -32,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from tubeavoid.guidance.floor import floor_setpoint
 from tubeavoid.guidance.prediction import (
     as_vector3,
     predict_obstacle_position,
@@ -39,11 +56,16 @@ from tubeavoid.guidance.prediction import (
 )
 from tubeavoid.guidance.registry import DEFAULT_ALGORITHM, get_law
 from tubeavoid.params import AllParams
-from tubeavoid.perception.pipeline import perceive
+from tubeavoid.perception.ground import GroundSegmentation
+from tubeavoid.perception.pipeline import PerceptionOutput, perceive_scene
 from tubeavoid.tracking.manager import TrackManager
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate, TrackerOutput
 
-__all__ = ["Avoider", "AvoiderOutput", "estimates_at", "setpoint_for"]
+__all__ = ["STATIC_ID_BASE", "Avoider", "AvoiderOutput", "estimates_at", "setpoint_for"]
+
+STATIC_ID_BASE = 1_000_000
+"""Id of the first static part of a scan in ``AvoiderOutput.track_ids`` (then
++1, +2, ...): far above any Kalman track id, and positive like them."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +95,14 @@ class AvoiderOutput:
     stale : bool
         No scan has arrived for more than ``TrackingParams.stale_scan_hold_s``:
         the setpoint is the vehicle's own position (brake and hold).
+    ground : GroundSegmentation or None
+        Ground of the latest delivered scan (mask over its finite points and
+        plane; None when segmentation is off or before the first scan).
+    static : PerceptionOutput or None
+        Static parts of the latest delivered scan (their spheres are the
+        estimates with ids from ``STATIC_ID_BASE``); None before the first scan.
+    floor_applied : bool
+        The setpoint was moved up onto the floor (ground + margin).
     """
 
     setpoint: np.ndarray
@@ -83,6 +113,9 @@ class AvoiderOutput:
     observed: bool = True
     n_dropped_points: int = 0
     stale: bool = False
+    ground: GroundSegmentation | None = None
+    static: PerceptionOutput | None = None
+    floor_applied: bool = False
 
 
 def estimates_at(
@@ -178,6 +211,7 @@ class Avoider:
         self.algorithm = self.law.name
         self._guide = self.law.bind(self.params)
         self._pipeline = self.law.pipeline_params(self.params)
+        self._floor_margin = self._pipeline.floor_margin_m
         self.reset()
 
     def reset(self) -> None:
@@ -188,6 +222,8 @@ class Avoider:
         self._last_time: float | None = None
         self._last_scan_time: float | None = None
         self._last_observed: float | None = None
+        self._ground: GroundSegmentation | None = None
+        self._static: PerceptionOutput | None = None
 
     def step(
         self,
@@ -249,14 +285,29 @@ class Avoider:
                 raise ValueError(f"scan_time_s must increase: {ts} after {self._last_scan_time}")
 
         if observed:
-            clusters = perceive(pts, self._pipeline.tracking, origin)
-            self._latest = self._tracker.update(ts, clusters, origin)
+            pp = self._pipeline
+            scene = perceive_scene(pts, pp.tracking, origin, pp.ground, pp.structure)
+            self._latest = self._tracker.update(ts, scene.moving, origin)
+            self._ground, self._static = scene.ground, scene.static
             self._last_scan_time = ts
             self._last_observed = t
         self._last_time = t
         estimates, ids = estimates_at(self._latest, t)
+        if self._static is not None and self._static.spheres:
+            zero = np.zeros(3)
+            for k, sph in enumerate(self._static.spheres):
+                estimates.append(ObstacleEstimate(sph.center, zero, zero, float(sph.radius)))
+                ids.append(STATIC_ID_BASE + k)
         decision = None if self._guide is None else self._guide(pos, vel, goal_v, estimates)
         setpoint = setpoint_for(decision, goal_v)
+        floor_applied = False
+        gr = self._ground
+        if gr is not None and gr.found and self._guide is not None:
+            # The floor of guidance (tubeavoid.guidance.floor): "none" flies
+            # straight to its goal, as the reference it is.
+            lifted = floor_setpoint(setpoint, gr.normal, gr.offset_m, self._floor_margin)
+            floor_applied = lifted is not setpoint
+            setpoint = lifted
         hold_s = self._pipeline.tracking.stale_scan_hold_s
         seen = self._last_observed
         stale = hold_s > 0.0 and seen is not None and t - seen > hold_s + 1e-9
@@ -271,4 +322,7 @@ class Avoider:
             observed=observed,
             n_dropped_points=n_dropped,
             stale=stale,
+            ground=self._ground,
+            static=self._static,
+            floor_applied=floor_applied,
         )

@@ -786,41 +786,6 @@ class TubeSafeParams:
 
 
 @dataclass(frozen=True)
-class AllParams:
-    """All parameter groups of one run."""
-
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    control: ControllerParams = field(default_factory=ControllerParams)
-    sensor: LidarParams = field(default_factory=LidarParams)
-    tracking: TrackingParams = field(default_factory=TrackingParams)
-    guidance: TubeParams = field(default_factory=TubeParams)
-    cone: ConeParams = field(default_factory=ConeParams)
-    sim: SimParams = field(default_factory=SimParams)
-    faults: FaultParams = field(default_factory=FaultParams)
-    vo: VOParams = field(default_factory=VOParams)
-    orca: ORCAParams = field(default_factory=ORCAParams)
-    tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
-
-    def __post_init__(self) -> None:
-        # The loop owns the rates: the scan period is sensor_every_ticks control
-        # ticks, so the sensor's nominal rate must agree with it.
-        period = self.sim.scan_period_s
-        if abs(self.sensor.rate_hz * period - 1.0) > 1e-6:
-            raise ValueError(
-                f"sensor.rate_hz = {self.sensor.rate_hz} disagrees with the loop's scan period "
-                f"sim.dt_s * sim.sensor_every_ticks = {period:g} s "
-                f"({1.0 / period:g} Hz); change sim.sensor_every_ticks with it"
-            )
-
-    @property
-    def guidance_speed_mps(self) -> float:
-        """v_avg of eq. (13), m/s: ``guidance.v_avg`` if set, else this run's
-        ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
-        v = self.guidance.v_avg
-        return self.control.cruise_speed_mps if v is None else v
-
-
-@dataclass(frozen=True)
 class GroundSegmentationParams:
     """Ground segmentation of one scan (:func:`tubeavoid.perception.segment_ground`).
 
@@ -886,10 +851,23 @@ class GroundSegmentationParams:
     seed: int = 0
     """Seed of the sampler's own numpy Generator (no global random state):
     the same points give the same segmentation."""
+    enabled: bool = True
+    """Segment the ground in the onboard pipeline (:class:`tubeavoid.avoider.Avoider`).
+    On a scan without ground returns no plane is accepted and nothing changes,
+    so the default costs only the fit; false skips it (and the floor)."""
+    floor_margin_m: float | None = None
+    """Floor constraint of guidance, m: no setpoint, hence no straight path to
+    one, lower than this above the fitted ground (NED: height ``n . p + d``
+    below it is forbidden). None: ``TrackingParams.safety_margin_m`` (2 m),
+    the clearance every obstacle sphere gets."""
 
     def __post_init__(self) -> None:
         _check_int(self, "min_points", "ransac_hypotheses", "sample_points",
                    "refine_points", "refine_iterations", "seed")
+        if not isinstance(self.enabled, bool):
+            raise ValueError("GroundSegmentationParams.enabled must be true or false")
+        if self.floor_margin_m is not None:
+            _check_ranges(self, {"floor_margin_m": (0.0, 100.0, True)})
         _check_ranges(self, {
             "max_height_m": _POS, "max_range_residual_m": _POS, "fit_band_m": _POS,
             "max_tilt_deg": (0.0, 45.0, False),
@@ -903,3 +881,96 @@ class GroundSegmentationParams:
                 "GroundSegmentationParams.fit_band_m must be >= max_height_m, "
                 f"got {self.fit_band_m!r} < {self.max_height_m!r}"
             )
+
+
+@dataclass(frozen=True)
+class StructureParams:
+    """Large static structure (poles, walls, buildings) in the onboard pipeline.
+
+    A cluster is structure when no sphere fits it (its bounding sphere is not
+    a ``"fit"``: a sphere obstacle's cap fits one), its points reach more
+    than ``max_part_radius_m`` from its centre, and it either stands on the
+    ground fitted on the same scan (its lowest point within
+    ``ground_contact_m`` of the plane) or is thin (the smallest principal
+    standard deviation of its points at most ``thin_std_m``: a wall, a
+    pole). The merged cloud of two spheres flying close together (no fit,
+    large, but neither thin nor on the ground) stays a sphere cluster for the
+    tracker, which splits it by the tracks' predictions. Such a cluster is cut into
+    parts of bounded radius (:func:`tubeavoid.perception.split.split_cluster`),
+    each bounded by a sphere (centroid, farthest point plus the safety margin)
+    that guidance sees as an obstacle at rest, so that every law handles poles
+    and walls without a new guidance law.
+    """
+
+    enabled: bool = True
+    """Split structure clusters into static parts (false: every cluster is
+    tracked as a sphere, as in the paper)."""
+    max_part_radius_m: float = 1.5
+    """Largest distance from a part's centroid to its points, m, and the
+    extent above which a cluster without a sphere fit is structure. With the
+    2 m margin a part's keep-out sphere is at most 3.5 m: a 12 m pole becomes
+    a column of such spheres instead of one 8 m sphere, and a 0.5 m gap in
+    front of a wall stays a 0.5 m gap. The campaign's moving spheres (radius
+    up to 3 m) fit a sphere and are never split."""
+    ground_contact_m: float = 0.5
+    """A cluster whose lowest point is at most this far above the scan's
+    fitted ground stands on it, m: a pole, a wall or a building (a sphere
+    resting on the ground fits a sphere and is not split). The ground
+    segmentation keeps the lowest 0.02-0.08 m of what stands on it."""
+    thin_std_m: float = 0.15
+    """A cluster whose smallest principal standard deviation is at most this
+    is thin, m: a wall seen from one side (range noise, 0.02 m) or a pole
+    (the visible half of a 0.3 m trunk: about 0.1 m). Two merged sphere caps
+    are a metre or more thick."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError("StructureParams.enabled must be true or false")
+        _check_ranges(self, {"max_part_radius_m": (0.05, 100.0, False),
+                             "ground_contact_m": (0.0, 100.0, True),
+                             "thin_std_m": (0.0, 100.0, True)})
+
+
+
+@dataclass(frozen=True)
+class AllParams:
+    """All parameter groups of one run."""
+
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    control: ControllerParams = field(default_factory=ControllerParams)
+    sensor: LidarParams = field(default_factory=LidarParams)
+    tracking: TrackingParams = field(default_factory=TrackingParams)
+    guidance: TubeParams = field(default_factory=TubeParams)
+    cone: ConeParams = field(default_factory=ConeParams)
+    sim: SimParams = field(default_factory=SimParams)
+    faults: FaultParams = field(default_factory=FaultParams)
+    vo: VOParams = field(default_factory=VOParams)
+    orca: ORCAParams = field(default_factory=ORCAParams)
+    tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
+    ground: GroundSegmentationParams = field(default_factory=GroundSegmentationParams)
+    structure: StructureParams = field(default_factory=StructureParams)
+
+    def __post_init__(self) -> None:
+        # The loop owns the rates: the scan period is sensor_every_ticks control
+        # ticks, so the sensor's nominal rate must agree with it.
+        period = self.sim.scan_period_s
+        if abs(self.sensor.rate_hz * period - 1.0) > 1e-6:
+            raise ValueError(
+                f"sensor.rate_hz = {self.sensor.rate_hz} disagrees with the loop's scan period "
+                f"sim.dt_s * sim.sensor_every_ticks = {period:g} s "
+                f"({1.0 / period:g} Hz); change sim.sensor_every_ticks with it"
+            )
+
+    @property
+    def guidance_speed_mps(self) -> float:
+        """v_avg of eq. (13), m/s: ``guidance.v_avg`` if set, else this run's
+        ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
+        v = self.guidance.v_avg
+        return self.control.cruise_speed_mps if v is None else v
+
+    @property
+    def floor_margin_m(self) -> float:
+        """Floor constraint height above the fitted ground, m:
+        ``ground.floor_margin_m`` if set, else ``tracking.safety_margin_m``."""
+        m = self.ground.floor_margin_m
+        return self.tracking.safety_margin_m if m is None else m

@@ -18,6 +18,19 @@ and optionally overrides any parameter of :mod:`tubeavoid.params`::
     acceleration = [0.0, 1.5, 0.0]
     [sensor]                         # optional: any LidarParams field
     range_noise_std_m = 0.02
+    [world]                          # optional: the ground (issue 17)
+    ground_z_m = 5.0                 # flat ground 5 m below z = 0 (NED)
+    ground_slope_deg = 3.0           # optional, with ground_slope_azimuth_deg
+    [[static]]                       # optional: static primitives
+    type = "cylinder"                # a pole standing on base
+    base = [15.0, 1.0, 5.0]          # NED, m
+    radius = 0.3
+    height = 12.0
+    [[static]]
+    type = "box"                     # a wall or a building
+    center = [25.0, -6.0, 0.0]
+    size = [4.0, 0.5, 10.0]          # m, along x, y, z before yaw
+    yaw_deg = 30.0
 
 Every error names the offending key (``obstacles[0].radius: must be positive``);
 an unknown key's error suggests the closest valid one. Inputs beyond the
@@ -51,9 +64,11 @@ from tubeavoid.params import (
     ConeParams,
     ControllerParams,
     FaultParams,
+    GroundSegmentationParams,
     LidarParams,
     ORCAParams,
     SimParams,
+    StructureParams,
     TrackingParams,
     TubeParams,
     TubeSafeParams,
@@ -61,6 +76,16 @@ from tubeavoid.params import (
     VOParams,
 )
 from tubeavoid.world.obstacles import ObstacleMotion
+from tubeavoid.world.static import (
+    GROUND_KEYS,
+    STATIC_KEYS,
+    Box,
+    Cylinder,
+    GroundPlane,
+    StaticPrimitive,
+    ground_from_world,
+    static_from_table,
+)
 
 PARAM_TABLES: dict[str, type] = {
     "vehicle": VehicleParams,
@@ -74,6 +99,8 @@ PARAM_TABLES: dict[str, type] = {
     "tube_safe": TubeSafeParams,
     "sim": SimParams,
     "faults": FaultParams,
+    "ground": GroundSegmentationParams,
+    "structure": StructureParams,
 }
 """Scenario table name -> parameter dataclass it overrides."""
 
@@ -124,12 +151,22 @@ MAX_TORQUE_THRUST_RATIO_M = 0.1
 have k_Q/k_T of 0.01 to 0.05 m (this vehicle 0.016 m); a larger drag torque
 makes the yaw axis so stiff that the vehicle diverged (1e-2 at the default
 thrust coefficient sent it to 1e87 m within 0.3 s)."""
+MAX_STATICS = 1000
+"""Most ``[[static]]`` primitives in one scenario: a street of poles, walls
+and buildings is tens; every primitive is intersected with the rays of its
+angular window at every scan and its distance taken at every tick."""
+MAX_STATIC_SIZE_M = 1000.0
+"""Largest radius, height or edge of a static primitive, m: a city block.
+The ground is the one unbounded surface (``[world] ground_z_m``)."""
 MAX_NAME_CHARS = 100
 """Longest ``name``: it names output files (255-byte limit)."""
 MAX_TEXT_CHARS = 100_000
 """Longest ``description`` or ``notes``."""
 
-_TOP_KEYS = {"name", "description", "duration_s", "uav", "obstacles", "notes"} | set(PARAM_TABLES)
+_TOP_KEYS = {
+    "name", "description", "duration_s", "uav", "obstacles", "notes", "world", "static",
+} | set(PARAM_TABLES)
+_WORLD_KEYS = set(GROUND_KEYS)
 _UAV_KEYS = {"position", "goal"}
 _OBSTACLE_KEYS = {"radius", "position", "velocity", "acceleration", "maneuvers"}
 _MANEUVER_KEYS = {"t_s", "acceleration"}
@@ -174,6 +211,10 @@ class Scenario:
         Start and goal positions, NED, m. The vehicle starts at rest, level.
     obstacles : tuple of ObstacleMotion
         Spheres and their motion, NED, SI.
+    statics : tuple of GroundPlane, Cylinder or Box
+        The static world (:mod:`tubeavoid.world.static`): the ground of
+        ``[world]`` first when there is one, then the ``[[static]]`` tables in
+        file order (``statics[j]`` has LiDAR hit code ``-(3 + j)``).
     params : AllParams
         Every parameter group, defaults overridden by the file's tables.
     description, notes : str
@@ -191,6 +232,12 @@ class Scenario:
     description: str = ""
     notes: str = ""
     source: str = ""
+    statics: tuple[StaticPrimitive, ...] = ()
+
+    @property
+    def ground(self) -> GroundPlane | None:
+        """The ground plane of ``[world]``, or None."""
+        return next((s for s in self.statics if isinstance(s, GroundPlane)), None)
 
 
 def packaged_scenarios() -> list[str]:
@@ -285,6 +332,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
             f"obstacles: {len(raw_obstacles)} obstacles, above the limit of {MAX_OBSTACLES}"
         )
     obstacles = tuple(_obstacle(o, f"obstacles[{i}].") for i, o in enumerate(raw_obstacles))
+    statics = _statics(data)
 
     groups: dict[str, Any] = {}
     for table, cls in PARAM_TABLES.items():
@@ -295,6 +343,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
     _check_steps(duration, params, len(obstacles))
+    _check_clear_of_statics(statics, position, goal, params.vehicle.body_radius_m)
     description = _string(data, "description", "", required=False)
     notes = _string(data, "notes", "", required=False)
     for key, text in (("description", description), ("notes", notes)):
@@ -310,7 +359,89 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         description=description,
         notes=notes,
         source=source,
+        statics=statics,
     )
+
+
+def _statics(data: dict[str, Any]) -> tuple[StaticPrimitive, ...]:
+    """The ground of ``[world]`` and the ``[[static]]`` primitives, validated."""
+    world = _table(data, "world", "")
+    _check_keys(world, _WORLD_KEYS, "world.")
+    for key in world:
+        _as_float(world[key], f"world.{key}")
+    try:
+        ground = ground_from_world(world)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    if ground is not None and abs(ground.ground_z_m) > MAX_POSITION_M:
+        raise ScenarioError(
+            f"world.ground_z_m: {ground.ground_z_m:.6g} m is beyond the limit of "
+            f"+-{MAX_POSITION_M:g} m"
+        )
+    raw = data.get("static", [])
+    if not isinstance(raw, list):
+        raise ScenarioError("static: must be an array of tables ([[static]])")
+    if len(raw) > MAX_STATICS:
+        raise ScenarioError(f"static: {len(raw)} primitives, above the limit of {MAX_STATICS}")
+    out: list[StaticPrimitive] = [] if ground is None else [ground]
+    for i, table in enumerate(raw):
+        out.append(_static(table, f"static[{i}]."))
+    return tuple(out)
+
+
+def _check_clear_of_statics(
+    statics: tuple[StaticPrimitive, ...], position: np.ndarray, goal: np.ndarray, body_r: float
+) -> None:
+    """The start and the goal lie outside every static solid by more than the body radius."""
+    where, k = [], 0
+    for prim in statics:
+        if isinstance(prim, GroundPlane):
+            where.append("world.ground_z_m")
+        else:
+            where.append(f"static[{k}]")
+            k += 1
+    for key, point in (("uav.position", position), ("uav.goal", goal)):
+        for name, prim in zip(where, statics, strict=True):
+            d = float(prim.signed_distance(point)[0])
+            if d < body_r:
+                raise ScenarioError(
+                    f"{key}: {d:.6g} m from the surface of {name}, within the vehicle's body "
+                    f"radius ({body_r:g} m): the vehicle would start or end in collision"
+                )
+
+
+def _static(table: Any, prefix: str) -> Cylinder | Box:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{prefix.rstrip('.')}: must be a table")
+    kind = table.get("type")
+    if kind not in STATIC_KEYS:
+        close = difflib.get_close_matches(kind, sorted(STATIC_KEYS), n=1) if isinstance(
+            kind, str) else []
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ScenarioError(
+            f"{prefix}type: must be one of {', '.join(repr(k) for k in STATIC_KEYS)}, got "
+            f"{_show(kind)}{hint}"
+        )
+    _check_keys(table, {"type", *STATIC_KEYS[kind]}, prefix)
+    for key in STATIC_KEYS[kind]:
+        if key in ("base", "center", "size"):
+            if key in table:
+                limit = MAX_STATIC_SIZE_M if key == "size" else MAX_POSITION_M
+                _vector(table, key, prefix, required=False, limit=limit)
+        elif key in table:
+            _as_float(table[key], prefix + key)
+    try:
+        prim = static_from_table(table, prefix)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    sizes = (
+        {"radius": prim.radius, "height": prim.height}
+        if isinstance(prim, Cylinder)
+        else {}
+    )
+    for key, value in sizes.items():
+        _at_most(value, MAX_STATIC_SIZE_M, prefix + key, "m", "a city block")
+    return prim
 
 
 def _check_steps(duration: float, params: AllParams, n_obstacles: int = 0) -> None:
@@ -618,6 +749,21 @@ def scenario_to_toml(scenario: Scenario) -> str:
             lines += ["", f"[{table}]"]
             for f in changed:
                 lines.append(f"{f.name} = {_toml_value(getattr(group, f.name))}")
+    ground = scenario.ground
+    if ground is not None:
+        lines += ["", "[world]", f"ground_z_m = {ground.ground_z_m!r}"]
+        if ground.slope_deg != 0.0 or ground.slope_azimuth_deg != 0.0:
+            lines += [
+                f"ground_slope_deg = {ground.slope_deg!r}",
+                f"ground_slope_azimuth_deg = {ground.slope_azimuth_deg!r}",
+            ]
+    for prim in scenario.statics:
+        if isinstance(prim, Cylinder):
+            lines += ["", "[[static]]", 'type = "cylinder"', f"base = {_toml_vec(prim.base)}",
+                      f"radius = {prim.radius!r}", f"height = {prim.height!r}"]
+        elif isinstance(prim, Box):
+            lines += ["", "[[static]]", 'type = "box"', f"center = {_toml_vec(prim.center)}",
+                      f"size = {_toml_vec(prim.size)}", f"yaw_deg = {prim.yaw_deg!r}"]
     for obs in scenario.obstacles:
         lines += [
             "",

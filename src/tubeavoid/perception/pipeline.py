@@ -14,6 +14,17 @@ of a scenario file.
 :func:`bound_point_sets` gives the bounding spheres of arbitrary point sets
 with the same settings; the tracker uses it for the parts of a merged cloud
 that association splits between tracks.
+
+:func:`perceive_scene` is the stage for a scene with the ground and static
+structure (issue 17): the ground is segmented from the points alone
+(:func:`tubeavoid.perception.ground.segment_ground`) and leaves the
+clustering; then :func:`perceive` runs on the rest, and every cluster that is
+structure (no sphere fits it, it reaches beyond
+``StructureParams.max_part_radius_m``, and it stands on the ground or is
+thin: a pole, a wall, a building; see :class:`~tubeavoid.params.StructureParams`) is cut
+into parts of bounded radius (:func:`tubeavoid.perception.split.split_cluster`)
+that are bounded as static spheres. On a scan without ground returns and
+without structure it returns exactly :func:`perceive`'s output.
 """
 
 from __future__ import annotations
@@ -23,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tubeavoid.params import TrackingParams
+from tubeavoid.params import GroundSegmentationParams, StructureParams, TrackingParams
 from tubeavoid.perception.bounding import (
     BoundingSphere,
     _grouped_spheres,
@@ -31,8 +42,10 @@ from tubeavoid.perception.bounding import (
     surface_fragment_groups,
 )
 from tubeavoid.perception.clustering import cluster_points
+from tubeavoid.perception.ground import GroundSegmentation, segment_ground
+from tubeavoid.perception.split import split_cluster
 
-__all__ = ["PerceptionOutput", "bound_point_sets", "perceive"]
+__all__ = ["PerceptionOutput", "SceneOutput", "bound_point_sets", "perceive", "perceive_scene"]
 
 
 @dataclass(frozen=True)
@@ -156,3 +169,117 @@ def perceive(
                 spheres[k] = sph
     keep = [i for i, grp in enumerate(groups) if grp.shape[0] >= max(p.min_cluster_points, 1)]
     return PerceptionOutput(tuple(spheres[i] for i in keep), tuple(groups[i] for i in keep))
+
+
+@dataclass(frozen=True)
+class SceneOutput:
+    """One scan split into the ground, static structure and sphere clusters.
+
+    Attributes
+    ----------
+    ground : GroundSegmentation or None
+        The ground mask (over the scan's points) and fitted plane; None when
+        segmentation is switched off.
+    moving : PerceptionOutput
+        Clusters that are sphere obstacles (tracked as in the paper).
+    static : PerceptionOutput
+        Parts of the structure clusters: each sphere is centred on its
+        part's centroid (``method`` "centroid") with r_s = farthest point plus
+        the safety margin, at most ``max_part_radius_m`` + margin.
+    """
+
+    ground: GroundSegmentation | None
+    moving: PerceptionOutput
+    static: PerceptionOutput
+
+    @property
+    def floor_found(self) -> bool:
+        """A ground plane was fitted on this scan."""
+        return self.ground is not None and self.ground.found
+
+
+def _part_sphere(points: np.ndarray, margin_m: float) -> BoundingSphere:
+    """Centroid sphere of a static part: encloses every point, plus the margin."""
+    c = points.mean(axis=0)
+    d = points - c
+    extent = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
+    return BoundingSphere(c, extent + margin_m, int(points.shape[0]), "centroid", c,
+                          float("nan"), float("nan"), extent)
+
+
+def _is_structure(
+    cluster: np.ndarray, floor: GroundSegmentation | None, st: StructureParams
+) -> bool:
+    """The cluster stands on the fitted ground, or is thin (a wall, a pole)."""
+    if floor is not None and float(np.min(floor.height_above(cluster))) <= st.ground_contact_m:
+        return True
+    d = cluster - cluster.mean(axis=0)
+    smallest = float(np.linalg.eigvalsh(d.T @ d)[0]) / cluster.shape[0]
+    return smallest <= st.thin_std_m**2
+
+
+def perceive_scene(
+    points: np.ndarray,
+    params: TrackingParams | None = None,
+    sensor_origin: np.ndarray | None = None,
+    ground: GroundSegmentationParams | None = None,
+    structure: StructureParams | None = None,
+) -> SceneOutput:
+    """Ground, static structure and sphere clusters of one scan.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        Finite LiDAR returns, NED world frame, m; N may be 0.
+    params : TrackingParams, optional
+        Clustering and bounding settings of :func:`perceive`.
+    sensor_origin : ndarray, shape (3,), optional
+        Sensor position at scan time, NED world, m (the ground test uses it:
+        the sensor must be above the plane, and a point is ground only close
+        to the plane along its own ray).
+    ground : GroundSegmentationParams, optional
+        Defaults if omitted; ``enabled=False`` skips the segmentation.
+    structure : StructureParams, optional
+        Defaults if omitted; ``enabled=False`` tracks every cluster as a sphere.
+
+    Returns
+    -------
+    SceneOutput
+        With no ground found and no structure cluster, ``moving`` is exactly
+        ``perceive(points, params, sensor_origin)``.
+    """
+    p = params if params is not None else TrackingParams()
+    g = ground if ground is not None else GroundSegmentationParams()
+    st = structure if structure is not None else StructureParams()
+    pts = np.asarray(points, dtype=np.float64)
+    seg = None
+    if g.enabled and pts.ndim == 2 and pts.shape[0] > 0:
+        seg = segment_ground(pts, g, sensor_origin)
+        if seg.found and seg.n_ground:
+            pts = pts[~seg.mask]
+    out = perceive(pts, p, sensor_origin)
+    empty = PerceptionOutput((), ())
+    if not st.enabled or not out.spheres:
+        return SceneOutput(seg, out, empty)
+    limit = st.max_part_radius_m
+    floor = seg if seg is not None and seg.found else None
+    structure_idx = [
+        k for k, sph in enumerate(out.spheres)
+        if sph.method != "fit" and sph.extent_m > limit
+        and _is_structure(out.clusters[k], floor, st)
+    ]
+    if not structure_idx:
+        return SceneOutput(seg, out, empty)
+    min_pts = max(p.min_cluster_points, 1)
+    parts, part_spheres = [], []
+    for k in structure_idx:
+        cluster = out.clusters[k]
+        for idx in split_cluster(cluster, limit, min_pts):
+            q = cluster[idx]
+            parts.append(q)
+            part_spheres.append(_part_sphere(q, p.safety_margin_m))
+    keep = [k for k in range(out.n_clusters) if k not in set(structure_idx)]
+    moving = PerceptionOutput(
+        tuple(out.spheres[k] for k in keep), tuple(out.clusters[k] for k in keep)
+    )
+    return SceneOutput(seg, moving, PerceptionOutput(tuple(part_spheres), tuple(parts)))

@@ -36,6 +36,7 @@ from tubeavoid.sim.result import RunResult
 from tubeavoid.types import GuidanceDecision, Scan
 from tubeavoid.vehicle.model import Hexacopter
 from tubeavoid.world.lidar import lidar_scan
+from tubeavoid.world.static import static_separation
 
 __all__ = ["ALGORITHMS", "simulate"]
 
@@ -103,6 +104,10 @@ def simulate(
     radii = np.array([o.radius for o in obstacles], dtype=float)
     goal = np.asarray(scenario.goal, dtype=float)
     noisy = sens.range_noise_std_m > 0 or sens.dropout_prob > 0
+    # The static world (ground, poles, boxes): intersected by the LiDAR and
+    # part of the true separation; None keeps the spheres-only code paths.
+    statics = tuple(scenario.statics) or None
+    static_rows: list[float] = []
 
     # Obstacle truth does not depend on the vehicle: computed a block of ticks
     # at a time, so memory follows the simulated time, not duration_s.
@@ -155,6 +160,17 @@ def simulate(
                 outcome, t_collision = "collision", t
                 desired_rows.append(desired)
                 att_rows.append(att_cmd)
+                if statics is not None:
+                    static_rows.append(static_separation((px, py, pz), statics))
+                break
+        if statics is not None:
+            # True geometry: distance to the plane, cylinder or box surface.
+            sep_static = static_separation((px, py, pz), statics)
+            static_rows.append(sep_static)
+            if sep_static < body_r:
+                outcome, t_collision = "collision", t
+                desired_rows.append(desired)
+                att_rows.append(att_cmd)
                 break
         ex, ey, ez = gx - px, gy - py, gz - pz
         if math.sqrt(ex * ex + ey * ey + ez * ez) <= goal_tol:
@@ -167,7 +183,9 @@ def simulate(
             pos = np.array(xl[0:3])
             vel = np.array(xl[3:6])
             scan_rng = rng if noisy else None
-            scan = lidar_scan(pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng)
+            scan = lidar_scan(
+                pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng, statics=statics
+            )
             counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
             lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob
             scans_t.append(t)
@@ -266,6 +284,7 @@ def simulate(
         **_decision_arrays(dec_rows),
         **_estimate_arrays(est_rows),
         meta={"source": scenario.source, "n_ticks": n},
+        static_separation=np.array(static_rows, dtype=float).reshape(-1),
     )
 
 

@@ -50,6 +50,9 @@ class RunResult:
     ``dec_cand_offsets[g]:dec_cand_offsets[g + 1]`` of ``dec_cand_points``
     (C, 3) every candidate before pruning (NED, m) and ``dec_cand_kept`` (C,)
     bool, True for a candidate that passed the pruning check.
+    Static world (optional, empty without ``[world]``/``[[static]]``):
+    ``static_separation`` (K,) vehicle centre to the nearest static surface
+    (ground, cylinder or box; m, negative inside).
     """
 
     scenario: str
@@ -105,6 +108,7 @@ class RunResult:
     dec_cand_offsets: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     dec_cand_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     dec_cand_kept: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    static_separation: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     # ------------------------------------------------------------------ io
     def save(self, path: str | Path) -> Path:
@@ -247,6 +251,15 @@ class RunResult:
                 }
             )
         min_sep = float(sep.min()) if sep.size else None
+        statics = {}
+        if self.static_separation.size:
+            # Only runs with a static world carry the key: the summaries of
+            # sphere-only runs stay exactly as they were.
+            k = int(np.argmin(self.static_separation))
+            s_min = float(self.static_separation[k])
+            statics = {"static_min_separation_m": _r(s_min, 4),
+                       "static_min_separation_time_s": _r(float(self.t[k]))}
+            min_sep = s_min if min_sep is None else min(min_sep, s_min)
         return {
             "scenario": self.scenario,
             "algorithm": self.algorithm,
@@ -266,6 +279,7 @@ class RunResult:
             "tracks": self.track_summaries(),
             "cl_cases": self.cl_case_runs(),
             "avoidance": self.avoidance_summary(),
+            **statics,
         }
 
     def avoidance_summary(self) -> dict[str, Any]:
