@@ -17,7 +17,14 @@ from tubeavoid.guidance.registry import ALGORITHMS
 from tubeavoid.params import AllParams, ControllerParams
 
 CLASSES = ("head_on", "crossing", "overtaking", "vertical", "multi_threat", "maneuvering")
-"""All encounter classes, in report order (the first four are single-obstacle classes)."""
+"""The default encounter classes, in report order (the first four are single-obstacle
+classes): a campaign draws from these unless asked otherwise."""
+EXTRA_CLASSES = ("urban",)
+"""Classes drawn only when asked for (``GeneratorConfig.classes``): ``urban``, poles,
+walls and buildings standing on the ground around the path, plus moving spheres. Kept
+out of the default mix so that the encounters of every existing seed stay the same."""
+ALL_CLASSES = CLASSES + EXTRA_CLASSES
+"""Every encounter class, in report order."""
 REFERENCE = "straight"
 """Algorithm name of the obstacle-free straight-flight reference rows."""
 
@@ -38,6 +45,12 @@ LIMITS: dict[str, tuple[float, str]] = {
     "speed_mps": (50.0, "above any obstacle a 20 m sensor could warn of in time"),
     "radius_m": (50.0, "spheres this large no longer pass a 20 m sensor as obstacles"),
     "n_obstacles": (50, "each draw is checked against every earlier obstacle of the encounter"),
+    "ground_z_m": (100.0, "a ground beyond the 20 m sensor is never seen"),
+    "urban_ground_z_m": (100.0, "a ground beyond the 20 m sensor is never seen"),
+    "urban_poles": (20, "each draw is checked against every earlier primitive of the encounter"),
+    "urban_walls": (20, "each draw is checked against every earlier primitive of the encounter"),
+    "urban_boxes": (20, "each draw is checked against every earlier primitive of the encounter"),
+    "urban_spheres": (50, "each draw is checked against every earlier obstacle of the encounter"),
 }
 """Generator field -> (largest value, reason): a campaign asks for nothing absurd."""
 
@@ -78,7 +91,8 @@ class GeneratorConfig:
     Attributes
     ----------
     classes : tuple of str
-        Classes drawn from, with equal probability (subset of :data:`CLASSES`).
+        Classes drawn from, with equal probability (subset of :data:`ALL_CLASSES`;
+        default :data:`CLASSES`).
     goal_distance_m : (float, float)
         Distance from the start (origin) to the goal along +x (north), m.
     duration_s : float
@@ -121,6 +135,25 @@ class GeneratorConfig:
         Start delay of the kinematic model, s. With 3.57 m/s^2 and 0.12 s it
         follows the simulated obstacle-free flight within 0.02 m at cruise
         (0.03 m at worst, while accelerating).
+    ground_z_m : (float, float) or None
+        A flat ground this far below the start (NED z of ``[world]
+        ground_z_m``), m, drawn per encounter from its own random stream, so
+        the encounters of a seed are the same with and without it (only the
+        ground is added). None: no ground (urban encounters still get one,
+        from ``urban_ground_z_m``).
+    urban_ground_z_m : (float, float)
+        Ground depth of ``urban`` encounters when ``ground_z_m`` is None, m.
+    urban_poles, urban_walls, urban_boxes : (int, int)
+        Poles (cylinders), walls (thin boxes) and buildings (boxes) standing on
+        the ground of an ``urban`` encounter.
+    urban_spheres : (int, int)
+        Moving spheres of an ``urban`` encounter (head-on, crossing or
+        overtaking; the first on a collision course unless clear).
+    urban_min_gap_m : float
+        Least horizontal surface distance between two static primitives of an
+        urban encounter, m: with gaps of twice the margin plus the body
+        radius (4.8 m) the vehicle can pass between any two, and the free
+        space around the convex footprints stays connected.
     """
 
     classes: tuple[str, ...] = CLASSES
@@ -141,14 +174,29 @@ class GeneratorConfig:
     min_obstacle_gap_m: float = 0.5
     straight_accel_mps2: float = 3.57
     straight_lag_s: float = 0.12
+    ground_z_m: tuple[float, float] | None = None
+    urban_ground_z_m: tuple[float, float] = (3.0, 8.0)
+    urban_poles: tuple[int, int] = (2, 6)
+    urban_walls: tuple[int, int] = (1, 3)
+    urban_boxes: tuple[int, int] = (0, 2)
+    urban_spheres: tuple[int, int] = (1, 3)
+    urban_min_gap_m: float = 5.0
 
     def __post_init__(self) -> None:
         classes = tuple(self.classes)
-        if not classes or any(c not in CLASSES for c in classes) or len(set(classes)) != len(
+        if not classes or any(c not in ALL_CLASSES for c in classes) or len(set(classes)) != len(
             classes
         ):
-            raise ValueError(f"classes: must be distinct names among {', '.join(CLASSES)}")
+            raise ValueError(f"classes: must be distinct names among {', '.join(ALL_CLASSES)}")
         object.__setattr__(self, "classes", classes)
+        if self.ground_z_m is not None:
+            object.__setattr__(self, "ground_z_m", _range(self.ground_z_m, "ground_z_m", 1.0))
+        object.__setattr__(self, "urban_ground_z_m",
+                           _range(self.urban_ground_z_m, "urban_ground_z_m", 1.0))
+        for name in ("urban_poles", "urban_walls", "urban_boxes"):
+            object.__setattr__(self, name, _range(getattr(self, name), name, 0, integer=True))
+        object.__setattr__(self, "urban_spheres",
+                           _range(self.urban_spheres, "urban_spheres", 1, integer=True))
         for name, low in (
             ("goal_distance_m", 5.0),
             ("speed_mps", 0.0),
@@ -169,6 +217,7 @@ class GeneratorConfig:
             "min_obstacle_gap_m",
             "straight_accel_mps2",
             "straight_lag_s",
+            "urban_min_gap_m",
         ):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
@@ -196,9 +245,18 @@ class GeneratorConfig:
             )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (tuples as lists)."""
+        """JSON-ready dict (tuples as lists). The ground and urban fields appear
+        only when used (a ground asked for, the urban class drawn), so the
+        manifest of a campaign without them is the same as before they
+        existed and such a folder resumes."""
         items = dataclasses.asdict(self).items()
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in items}
+        out = {k: list(v) if isinstance(v, tuple) else v for k, v in items}
+        if self.ground_z_m is None:
+            del out["ground_z_m"]
+        if "urban" not in self.classes:
+            for k in [k for k in out if k.startswith("urban_")]:
+                del out[k]
+        return out
 
 
 _FAULT_PARAM_FIELDS = {

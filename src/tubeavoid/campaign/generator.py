@@ -72,10 +72,29 @@ Classes (names used in outputs):
     changes (``[[obstacles.maneuvers]]``) between 0.5 s and ``t_c + 1`` s,
     magnitudes up to ``maneuver_accel_max_mps2``.
 
+``urban`` (only when asked for: :data:`~tubeavoid.campaign.config.EXTRA_CLASSES`)
+    a flat ground (``ground_z_m``, else ``urban_ground_z_m``) with poles
+    (cylinders 0.15-0.5 m wide, 4-14 m tall), walls (boxes 3-10 m long,
+    0.3-0.6 m thick, 3-12 m tall, any yaw) and buildings (boxes 3-8 m
+    wide, 4-15 m tall) standing on it within 12 m of the path, plus
+    ``urban_spheres`` moving spheres (head-on, crossing or overtaking;
+    crossings bunched as in ``multi_threat``). Rules: at least one primitive
+    comes within the safety margin of the straight path (it must be
+    avoided); every two primitives keep ``urban_min_gap_m`` of horizontal
+    surface distance (the vehicle can pass between any two); the start and
+    the goal are at least 4 m from every primitive; the spheres keep 0.5 m
+    from every primitive and from the ground while the vehicle flies (no
+    sphere flies through a wall).
+
+The ground option (``ground_z_m``) adds a flat ground to every encounter of
+any class, drawn from the encounter's own stream ``default_rng([s, i, 2])``:
+the encounters are otherwise exactly those without it (their spheres are not
+checked against it: a ``vertical`` sphere from below rises out of it).
+
 Randomness: encounter ``i`` of seed ``s`` draws from
 ``numpy.random.default_rng([s, i, 0])`` only, so it does not depend on how
 many encounters are generated; its simulation seed (sensor noise) is drawn
-from ``SeedSequence([s, i, 1])``.
+from ``SeedSequence([s, i, 1])``, its ground from ``default_rng([s, i, 2])``.
 """
 
 from __future__ import annotations
@@ -95,9 +114,12 @@ from tubeavoid.campaign.kinematics import (
 )
 from tubeavoid.scenario import Scenario, scenario_to_toml
 from tubeavoid.world.obstacles import ObstacleMotion
+from tubeavoid.world.static import Box, Cylinder, GroundPlane, StaticPrimitive
 
 SINGLE_CLASSES = CLASSES[:4]
 """Classes with one obstacle whose motion is set by its direction alone."""
+URBAN_SPHERE_CLASSES = ("head_on", "crossing", "overtaking")
+"""Single classes of an urban encounter's spheres (none rises out of the ground)."""
 
 _GRID_DT_S = 0.05
 _START_CLEARANCE_M = 0.5
@@ -113,6 +135,10 @@ _RESTARTS = 200
 # multi-threat draw of seed 2026 (encounter 413) needed more. Encounters that
 # succeed within fewer restarts are unchanged by this bound.
 _GAP_WINDOW_S = 1.0
+_URBAN_LATERAL_M = 12.0  # primitives stand within this of the path (|y|), m
+_URBAN_END_CLEARANCE_M = 4.0  # start and goal to any primitive, m
+_URBAN_SPHERE_CLEARANCE_M = 0.5  # moving sphere surface to any primitive or the ground, m
+_URBAN_ATTEMPTS = 400  # draws of one primitive before the encounter is redrawn
 
 
 class GenerationError(RuntimeError):
@@ -274,13 +300,104 @@ def _plan(
         return [(cls, lo, hi)]
     if cls == "maneuvering":
         return [(str(rng.choice(SINGLE_CLASSES)), lo, hi)]
+    kinds = URBAN_SPHERE_CLASSES if cls == "urban" else SINGLE_CLASSES
     # Crossings bunched around a common time, the window widening with the
     # count: two spheres a few metres wide cannot cross the same stretch of
     # path at the same time without touching.
     centre = rng.uniform(lo, hi)
     spread = _MULTI_SPREAD_S + _MULTI_SPREAD_PER_OBSTACLE_S * (n - 2)
     w_lo, w_hi = max(lo, centre - spread), min(hi, centre + spread)
-    return [(str(rng.choice(SINGLE_CLASSES)), w_lo, w_hi) for _ in range(n)]
+    return [(str(rng.choice(kinds)), w_lo, w_hi) for _ in range(n)]
+
+
+def _footprint_samples(prim: Cylinder | Box, step_m: float = 0.1) -> np.ndarray:
+    """Points on the boundary of a primitive's footprint at its mid height, (K, 3), NED."""
+    if isinstance(prim, Cylinder):
+        k = max(int(2.0 * math.pi * prim.radius / step_m), 16)
+        a = np.linspace(0.0, 2.0 * math.pi, k, endpoint=False)
+        xy = np.column_stack([prim.base[0] + prim.radius * np.cos(a),
+                              prim.base[1] + prim.radius * np.sin(a)])
+    else:
+        c = prim.corners_xy()
+        edges = []
+        for i in range(4):
+            p, q = c[i], c[(i + 1) % 4]
+            k = max(int(np.linalg.norm(q - p) / step_m), 2)
+            t = np.linspace(0.0, 1.0, k, endpoint=False)[:, None]
+            edges.append(p + t * (q - p))
+        xy = np.vstack(edges)
+    z_top, z_bot = prim.z_range
+    return np.column_stack([xy, np.full(len(xy), 0.5 * (z_top + z_bot))])
+
+
+def _horizontal_gap(a: Cylinder | Box, b: Cylinder | Box) -> float:
+    """Horizontal surface distance of two vertical prisms, m (<= 0: footprints
+    overlap), from boundary samples every 0.1 m (exact to within about 1 cm)."""
+    za, zb = 0.5 * sum(a.z_range), 0.5 * sum(b.z_range)
+    sa, sb = _footprint_samples(a), _footprint_samples(b)
+    sa[:, 2], sb[:, 2] = zb, za  # at the other's mid height: horizontal distances
+    # Both ways, so that a footprint inside the other shows as an overlap.
+    return float(min(b.signed_distance(sa).min(), a.signed_distance(sb).min()))
+
+
+def _urban_primitive(
+    rng: np.random.Generator, kind: str, distance: float, ground_z: float
+) -> Cylinder | Box:
+    """One primitive standing on the flat ground ``ground_z`` (NED z, m) beside the path."""
+    x = rng.uniform(6.0, max(distance - 4.0, 6.5))
+    y = rng.uniform(-_URBAN_LATERAL_M, _URBAN_LATERAL_M)
+    if kind == "pole":
+        return Cylinder((x, y, ground_z), rng.uniform(0.15, 0.5), rng.uniform(4.0, 14.0))
+    if kind == "wall":
+        size = (rng.uniform(3.0, 10.0), rng.uniform(0.3, 0.6), rng.uniform(3.0, 12.0))
+        yaw = rng.uniform(0.0, 180.0)
+    else:
+        size = (rng.uniform(3.0, 8.0), rng.uniform(3.0, 8.0), rng.uniform(4.0, 15.0))
+        yaw = rng.uniform(0.0, 90.0)
+    return Box((x, y, ground_z - 0.5 * size[2]), size, yaw)
+
+
+def _urban_statics(
+    rng: np.random.Generator, cfg: GeneratorConfig, ctx: _Context, ground_z: float
+) -> list[Cylinder | Box] | None:
+    """The poles, walls and buildings of an urban encounter; None when the rules fail."""
+    counts = {
+        "pole": int(rng.integers(cfg.urban_poles[0], cfg.urban_poles[1] + 1)),
+        "wall": int(rng.integers(cfg.urban_walls[0], cfg.urban_walls[1] + 1)),
+        "box": int(rng.integers(cfg.urban_boxes[0], cfg.urban_boxes[1] + 1)),
+    }
+    ends = np.array([[0.0, 0.0, 0.0], [ctx.goal_distance_m, 0.0, 0.0]])
+    placed: list[Cylinder | Box] = []
+    for kind, n in counts.items():
+        for _ in range(n):
+            for _attempt in range(_URBAN_ATTEMPTS):
+                prim = _urban_primitive(rng, kind, ctx.goal_distance_m, ground_z)
+                if prim.signed_distance(ends).min() < _URBAN_END_CLEARANCE_M:
+                    continue
+                if all(_horizontal_gap(prim, q) >= cfg.urban_min_gap_m for q in placed):
+                    placed.append(prim)
+                    break
+            else:
+                return None
+    if not placed:
+        return placed
+    # At least one primitive must be avoided: within the margin of the straight path.
+    path = ctx.path[:: max(1, int(round(0.1 / (_GRID_DT_S * ctx.cruise_mps))))]
+    near = min(float(p.signed_distance(path).min()) for p in placed)
+    return placed if near < ctx.margin_m else None
+
+
+def _clear_of_world(
+    motion: ObstacleMotion, world: list[StaticPrimitive], times: np.ndarray
+) -> bool:
+    """A moving sphere keeps its clearance from every primitive and the ground."""
+    if not world:
+        return True
+    c = motion.positions(times)
+    return all(
+        float(p.signed_distance(c).min()) - motion.radius >= _URBAN_SPHERE_CLEARANCE_M
+        for p in world
+    )
 
 
 def sim_seed_for(seed: int, index: int) -> int:
@@ -300,6 +417,7 @@ def generate_encounter(
     faults: FaultConfig | None = None,
     sim_seed: int = 0,
     label: str = "",
+    ground_rng: np.random.Generator | None = None,
 ) -> Encounter:
     """Draw one encounter satisfying the module's design rules.
 
@@ -317,6 +435,10 @@ def generate_encounter(
         Simulation seed recorded in the file's notes.
     label : str
         Extra text for the notes (e.g. the campaign's seed).
+    ground_rng : numpy.random.Generator, optional
+        Source of the ground depth (``config.ground_z_m``, and
+        ``urban_ground_z_m`` for an urban encounter), kept apart from ``rng``
+        so that the ground changes no other draw; default ``rng`` itself.
 
     Returns
     -------
@@ -340,6 +462,16 @@ def generate_encounter(
     n_obs = 1
     if cls == "multi_threat":
         n_obs = int(rng.integers(cfg.n_obstacles[0], cfg.n_obstacles[1] + 1))
+    elif cls == "urban":
+        n_obs = int(rng.integers(cfg.urban_spheres[0], cfg.urban_spheres[1] + 1))
+    g_rng = rng if ground_rng is None else ground_rng
+    ground_z = None
+    if cfg.ground_z_m is not None:
+        ground_z = float(g_rng.uniform(*cfg.ground_z_m))
+    elif cls == "urban":
+        ground_z = float(g_rng.uniform(*cfg.urban_ground_z_m))
+    ground = None if ground_z is None else GroundPlane(ground_z)
+    statics: list[Cylinder | Box] = []
     for _ in range(_RESTARTS):
         distance = float(rng.uniform(*cfg.goal_distance_m))
         t_arr = straight_arrival_time(
@@ -350,6 +482,13 @@ def generate_encounter(
             times, distance, cruise, cfg.straight_accel_mps2, cfg.straight_lag_s
         )
         ctx = _Context(cfg, distance, cruise, range_m, margin, body_radius, times, path, t_arr)
+        world: list[StaticPrimitive] = []
+        if cls == "urban":
+            drawn = _urban_statics(rng, cfg, ctx, ground_z)
+            if drawn is None:
+                continue
+            statics = drawn
+            world = [ground, *statics]
         plan = _plan(rng, cfg, cls, n_obs)
         motions: list[ObstacleMotion] = []
         designs: list[ObstacleDesign] = []
@@ -364,6 +503,8 @@ def generate_encounter(
                 t_c = rng.uniform(t_lo, t_hi)
                 draw = _sample_obstacle(rng, ctx, kind, t_c, mode, maneuvering)
                 if draw is None:
+                    continue
+                if world and not _clear_of_world(draw[0], world, times):
                     continue
                 if all(
                     _surface_gap(draw[0], m, _gap_times(t_c, d.crossing_time_s))
@@ -385,7 +526,7 @@ def generate_encounter(
         )
 
     enc_id = encounter_id(index)
-    notes = _notes(enc_id, cls, clear, sim_seed, designs, label)
+    notes = _notes(enc_id, cls, clear, sim_seed, designs, label, ground_z, statics)
     scen = Scenario(
         name=enc_id,
         duration_s=cfg.duration_s,
@@ -395,6 +536,7 @@ def generate_encounter(
         params=params,
         description=f"campaign encounter {index}: {cls}{' (clear near miss)' if clear else ''}",
         notes=notes,
+        statics=() if ground is None else (ground, *statics),
     )
     return Encounter(
         index=index,
@@ -415,9 +557,16 @@ def _notes(
     sim_seed: int,
     designs: list[ObstacleDesign],
     label: str,
+    ground_z: float | None = None,
+    statics: list[Cylinder | Box] | None = None,
 ) -> str:
     kind = "clear near miss" if clear else "collision course"
     parts = [f"Generated by tubeavoid.campaign{(' ' + label) if label else ''}: {cls}, {kind}."]
+    if ground_z is not None:
+        parts.append(f"Flat ground {round(ground_z, 3)} m below the start.")
+    if statics:
+        n_pole = sum(isinstance(p, Cylinder) for p in statics)
+        parts.append(f"{n_pole} poles and {len(statics) - n_pole} walls or buildings.")
     for j, d in enumerate(designs):
         parts.append(
             f"Obstacle {j} ({d.kind}{', maneuvering' if d.maneuvering else ''}): planned "
@@ -447,7 +596,8 @@ def generate_encounters(
         rng = np.random.default_rng([seed, i, 0])
         out.append(
             generate_encounter(
-                rng, i, config, faults, sim_seed=sim_seed_for(seed, i), label=f"seed {seed}"
+                rng, i, config, faults, sim_seed=sim_seed_for(seed, i), label=f"seed {seed}",
+                ground_rng=np.random.default_rng([seed, i, 2]),
             )
         )
     return out
