@@ -28,6 +28,8 @@ from tubeavoid.cli_common import (
 CLASS_NAMES = ("head_on", "crossing", "overtaking", "vertical", "multi_threat", "maneuvering")
 """Encounter classes (``tubeavoid.campaign.config.CLASSES``; copied so that ``--help`` stays
 light; a unit test checks that they agree)."""
+EXTRA_CLASS_NAMES = ("urban",)
+"""Classes drawn only when named in ``--classes`` (``tubeavoid.campaign.config.EXTRA_CLASSES``)."""
 
 SWEEP_FAULTS: dict[str, tuple[str, str, str]] = {
     "range-noise": ("faults", "range_noise_std_m", "m"),
@@ -95,9 +97,10 @@ def _classes(ctx: click.Context, param: click.Parameter, value: str | None):
     if value is None:
         return None
     names = tuple(v.strip() for v in value.split(",") if v.strip())
-    bad = [n for n in names if n not in CLASS_NAMES]
+    known = CLASS_NAMES + EXTRA_CLASS_NAMES
+    bad = [n for n in names if n not in known]
     if not names or bad or len(set(names)) != len(names):
-        raise click.BadParameter(f"give distinct names among {', '.join(CLASS_NAMES)}")
+        raise click.BadParameter(f"give distinct names among {', '.join(known)}")
     return names
 
 
@@ -169,8 +172,9 @@ def _common_options(func: Callable) -> Callable:
                      help="Dask distributed scheduler (e.g. tcp://host:8786) instead of "
                      "local processes; needs the 'parallel' extra."),
         click.option("--classes", default=None, callback=_classes,
-                     help="Encounter classes drawn from [default: all: "
-                     + ", ".join(CLASS_NAMES) + "]."),
+                     help="Encounter classes drawn from [default: "
+                     + ", ".join(CLASS_NAMES) + "; also: " + ", ".join(EXTRA_CLASS_NAMES)
+                     + " (poles, walls and buildings on the ground, plus moving spheres)]."),
         click.option("--speed", default=None, callback=_pair, metavar="LOW,HIGH",
                      help="Obstacle speed at the crossing, m/s [default: 1,6]."),
         click.option("--radius", default=None, callback=_pair, metavar="LOW,HIGH",
@@ -181,6 +185,10 @@ def _common_options(func: Callable) -> Callable:
                      help="Obstacles of a multi-threat encounter [default: 2,8]."),
         click.option("--goal-distance", default=None, callback=_pair, metavar="LOW,HIGH",
                      help="Goal distance along +x, m [default: 30,40]."),
+        click.option("--ground-z", default=None, callback=_pair, metavar="LOW,HIGH",
+                     help="A flat ground LOW to HIGH m below the start in every encounter "
+                     "(drawn per encounter; the encounters are otherwise the same) "
+                     "[default: none; urban encounters: 3,8]."),
         click.option("--duration", type=float, default=None,
                      help="Simulated time limit per encounter, s [default: 25]."),
         click.option("--min-warning", type=float, default=None,
@@ -230,6 +238,7 @@ CONFIG_OPTIONS: dict[str, str] = {
     "crossing_time_s": "--crossing-time",
     "n_obstacles": "--obstacles",
     "goal_distance_m": "--goal-distance",
+    "ground_z_m": "--ground-z",
     "duration_s": "--duration",
     "min_warning_s": "--min-warning",
     "clear_fraction": "--clear-fraction",
@@ -262,6 +271,7 @@ def _config(kw: dict[str, Any]):
         "min_warning_s": kw["min_warning"],
         "clear_fraction": kw["clear_fraction"],
         "maneuvering_fraction": kw["maneuvering_fraction"],
+        "ground_z_m": kw["ground_z"],
     }
     try:
         generator = GeneratorConfig(**{k: v for k, v in gen_opts.items() if v is not None})

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import norm
 
-from tubeavoid.campaign.config import ALGORITHMS, CLASSES, REFERENCE
+from tubeavoid.campaign.config import ALGORITHMS, ALL_CLASSES, REFERENCE
 from tubeavoid.params import TrackingParams
 
 
@@ -200,7 +200,7 @@ def summarize(
         s["nuisance_n"] = len(clear_rows)
         s["max_tilt_deg"] = distribution(r["max_tilt_deg"] for r in ok)
         by_class = {}
-        for cls in CLASSES:
+        for cls in ALL_CLASSES:
             cr = [r for r in ok if r["encounter_class"] == cls]
             if cr:
                 c = _core(cr, margin)
