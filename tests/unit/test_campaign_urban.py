@@ -125,3 +125,11 @@ def test_invalid_urban_config(kwargs):
 def test_default_encounters_identical_to_main():
     encs = [e for seed in (0, 2026) for e in generate_encounters(30, seed)]
     assert _hash(encs) == DEFAULT_HASH
+
+
+def test_reference_keeps_only_the_ground(urban):
+    e = urban[0]
+    ref = e.reference().scenario()
+    assert ref.obstacles == () and ref.statics == (e.scenario().ground,)
+    plain = generate_encounters(1, 0)[0]
+    assert plain.reference().scenario().statics == ()

@@ -66,8 +66,11 @@ class Encounter:
         return scenario_from_dict(tomllib.loads(self.toml), source=f"{self.id}.toml")
 
     def reference(self) -> Encounter:
-        """The same encounter with its obstacles removed (the straight-flight reference)."""
-        scen = dataclasses.replace(self.scenario(), obstacles=())
+        """The same encounter with its obstacles removed (the straight-flight reference):
+        the spheres and the static primitives; the ground stays (it is not in the way)."""
+        scen = self.scenario()
+        ground = scen.ground
+        scen = dataclasses.replace(scen, obstacles=(), statics=() if ground is None else (ground,))
         return dataclasses.replace(self, toml=scenario_to_toml(scen), obstacles=())
 
     @property
