@@ -189,3 +189,23 @@ def test_params_validation():
         StructureParams(max_part_radius_m=0.0)
     assert AllParams().floor_margin_m == TrackingParams().safety_margin_m
     assert AllParams(ground=GroundSegmentationParams(floor_margin_m=3.0)).floor_margin_m == 3.0
+
+
+def test_a_wall_close_by_is_split_on_voxels_within_the_bound():
+    """A 20 m wall 4 m ahead returns ~44,000 points: split on voxel centroids,
+    every point still within max_part_radius_m of its part's centre."""
+    origin = np.zeros(3)
+    scan = lidar_scan(origin, np.zeros((0, 3)), np.zeros(0), LidarParams(),
+                      statics=[GroundPlane(5.0), Box((4.0, 0.0, 0.0), (0.5, 20.0, 10.0))])
+    out = perceive_scene(scan.points, TP, origin)
+    wall = scan.hit_index == -4
+    assert np.count_nonzero(wall) > 40_000 and out.moving.n_clusters == 0
+    parts = out.static.clusters
+    assert sum(p.shape[0] for p in parts) == np.count_nonzero(wall & ~out.ground.mask)
+    assert np.unique(np.concatenate(parts), axis=0).shape[0] == sum(p.shape[0] for p in parts)
+    lim = StructureParams().max_part_radius_m
+    for sph, part in zip(out.static.spheres, parts, strict=True):
+        d = np.linalg.norm(part - sph.center, axis=1).max()
+        assert d <= lim + 1e-9 and sph.radius == pytest.approx(d + TP.safety_margin_m)
+    # A wall of 20 m x 10 m seen from 4 m: tens of parts, each well filled.
+    assert 30 <= out.static.n_clusters <= 120

@@ -183,9 +183,11 @@ class SceneOutput:
     moving : PerceptionOutput
         Clusters that are sphere obstacles (tracked as in the paper).
     static : PerceptionOutput
-        Parts of the structure clusters: each sphere is centred on its
-        part's centroid (``method`` "centroid") with r_s = farthest point plus
-        the safety margin, at most ``max_part_radius_m`` + margin.
+        Parts of the structure clusters: each sphere (``method`` "centroid")
+        is centred on its part's centroid (for a cluster of more than 3000
+        points, the centroid of the part's voxel centroids) with r_s =
+        farthest point plus the safety margin, at most ``max_part_radius_m``
+        plus the margin.
     """
 
     ground: GroundSegmentation | None
@@ -198,13 +200,51 @@ class SceneOutput:
         return self.ground is not None and self.ground.found
 
 
-def _part_sphere(points: np.ndarray, margin_m: float) -> BoundingSphere:
-    """Centroid sphere of a static part: encloses every point, plus the margin."""
-    c = points.mean(axis=0)
-    d = points - c
+_SPLIT_DIRECT_POINTS = 3000
+"""Structure clusters up to this many points are split point by point; larger
+ones (a wall a few metres away returns tens of thousands) on the centroids of
+their occupied voxels (``_SPLIT_VOXEL_M``), which bounds the cost per scan."""
+_SPLIT_VOXEL_M = 0.15
+"""Voxel edge of the split of large structure clusters, m: a point lies within
+the voxel diagonal (0.26 m) of its voxel's centroid, so the voxels are split
+at ``max_part_radius_m`` minus that and the bound holds for every point."""
+
+
+def _part_sphere(points: np.ndarray, center: np.ndarray, margin_m: float) -> BoundingSphere:
+    """Sphere of a static part about ``center``: encloses every point, plus the margin."""
+    d = points - center
     extent = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
-    return BoundingSphere(c, extent + margin_m, int(points.shape[0]), "centroid", c,
-                          float("nan"), float("nan"), extent)
+    return BoundingSphere(center, extent + margin_m, int(points.shape[0]), "centroid",
+                          points.mean(axis=0), float("nan"), float("nan"), extent)
+
+
+def _split_structure(
+    cluster: np.ndarray, max_radius_m: float, min_points: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Parts of a structure cluster as (points, centre): every point of a part
+    lies within ``max_radius_m`` of its centre (NED, m)."""
+    if cluster.shape[0] <= _SPLIT_DIRECT_POINTS:
+        parts = split_cluster(cluster, max_radius_m, min_points)
+        return [(cluster[i], cluster[i].mean(axis=0)) for i in parts]
+    v = _SPLIT_VOXEL_M
+    cells = np.floor((cluster - cluster.min(axis=0)) / v).astype(np.int64)
+    span = cells.max(axis=0) + 1
+    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    reps = np.column_stack(
+        [np.bincount(inverse, weights=cluster[:, k]) for k in range(3)]
+    ) / counts[:, None]
+    # |p - c| <= |p - rep| + |rep - c| <= sqrt(3) v + (max_radius - sqrt(3) v),
+    # with c the part's centroid of voxel centroids.
+    inner = max(max_radius_m - np.sqrt(3.0) * v, 0.5 * max_radius_m)
+    out = []
+    order = np.argsort(inverse, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    for idx in split_cluster(reps, inner, 1):
+        members = np.concatenate([order[starts[j]:starts[j + 1]] for j in idx])
+        members.sort()
+        out.append((cluster[members], reps[idx].mean(axis=0)))
+    return out
 
 
 def _is_structure(
@@ -273,11 +313,9 @@ def perceive_scene(
     min_pts = max(p.min_cluster_points, 1)
     parts, part_spheres = [], []
     for k in structure_idx:
-        cluster = out.clusters[k]
-        for idx in split_cluster(cluster, limit, min_pts):
-            q = cluster[idx]
+        for q, centre in _split_structure(out.clusters[k], limit, min_pts):
             parts.append(q)
-            part_spheres.append(_part_sphere(q, p.safety_margin_m))
+            part_spheres.append(_part_sphere(q, centre, p.safety_margin_m))
     keep = [k for k in range(out.n_clusters) if k not in set(structure_idx)]
     moving = PerceptionOutput(
         tuple(out.spheres[k] for k in keep), tuple(out.clusters[k] for k in keep)
