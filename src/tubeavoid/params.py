@@ -786,6 +786,53 @@ class TubeSafeParams:
 
 
 @dataclass(frozen=True)
+class AllParams:
+    """All parameter groups of one run."""
+
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    control: ControllerParams = field(default_factory=ControllerParams)
+    sensor: LidarParams = field(default_factory=LidarParams)
+    tracking: TrackingParams = field(default_factory=TrackingParams)
+    guidance: TubeParams = field(default_factory=TubeParams)
+    cone: ConeParams = field(default_factory=ConeParams)
+    sim: SimParams = field(default_factory=SimParams)
+    faults: FaultParams = field(default_factory=FaultParams)
+    vo: VOParams = field(default_factory=VOParams)
+    orca: ORCAParams = field(default_factory=ORCAParams)
+    tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
+    # Defined below this class: looked up when an AllParams is made.
+    ground: GroundSegmentationParams = field(
+        default_factory=lambda: GroundSegmentationParams()
+    )
+    structure: StructureParams = field(default_factory=lambda: StructureParams())
+
+    def __post_init__(self) -> None:
+        # The loop owns the rates: the scan period is sensor_every_ticks control
+        # ticks, so the sensor's nominal rate must agree with it.
+        period = self.sim.scan_period_s
+        if abs(self.sensor.rate_hz * period - 1.0) > 1e-6:
+            raise ValueError(
+                f"sensor.rate_hz = {self.sensor.rate_hz} disagrees with the loop's scan period "
+                f"sim.dt_s * sim.sensor_every_ticks = {period:g} s "
+                f"({1.0 / period:g} Hz); change sim.sensor_every_ticks with it"
+            )
+
+    @property
+    def guidance_speed_mps(self) -> float:
+        """v_avg of eq. (13), m/s: ``guidance.v_avg`` if set, else this run's
+        ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
+        v = self.guidance.v_avg
+        return self.control.cruise_speed_mps if v is None else v
+
+    @property
+    def floor_margin_m(self) -> float:
+        """Floor constraint height above the fitted ground, m:
+        ``ground.floor_margin_m`` if set, else ``tracking.safety_margin_m``."""
+        m = self.ground.floor_margin_m
+        return self.tracking.safety_margin_m if m is None else m
+
+
+@dataclass(frozen=True)
 class GroundSegmentationParams:
     """Ground segmentation of one scan (:func:`tubeavoid.perception.segment_ground`).
 
@@ -893,13 +940,13 @@ class StructureParams:
     ground fitted on the same scan (its lowest point within
     ``ground_contact_m`` of the plane) or is thin (the smallest principal
     standard deviation of its points at most ``thin_std_m``: a wall, a
-    pole). The merged cloud of two spheres flying close together (no fit,
-    large, but neither thin nor on the ground) stays a sphere cluster for the
-    tracker, which splits it by the tracks' predictions. Such a cluster is cut into
-    parts of bounded radius (:func:`tubeavoid.perception.split.split_cluster`),
-    each bounded by a sphere (centroid, farthest point plus the safety margin)
-    that guidance sees as an obstacle at rest, so that every law handles poles
-    and walls without a new guidance law.
+    pole). A structure cluster is cut into parts of bounded radius
+    (:func:`tubeavoid.perception.split.split_cluster`), each bounded by a
+    sphere (centroid, farthest point plus the safety margin) that guidance
+    sees as an obstacle at rest, so that every law handles poles and walls
+    without a new guidance law. The merged cloud of two spheres flying close
+    together (no fit, large, but neither thin nor on the ground) stays a
+    sphere cluster for the tracker, which splits it by the tracks' predictions.
     """
 
     enabled: bool = True
@@ -909,9 +956,9 @@ class StructureParams:
     """Largest distance from a part's centroid to its points, m, and the
     extent above which a cluster without a sphere fit is structure. With the
     2 m margin a part's keep-out sphere is at most 3.5 m: a 12 m pole becomes
-    a column of such spheres instead of one 8 m sphere, and a 0.5 m gap in
-    front of a wall stays a 0.5 m gap. The campaign's moving spheres (radius
-    up to 3 m) fit a sphere and are never split."""
+    a column of such spheres instead of one sphere of 8 m. A sphere obstacle
+    (the campaign's: radius up to 3 m) is split only when its cap fits no
+    sphere and it also stands on the ground or is thin."""
     ground_contact_m: float = 0.5
     """A cluster whose lowest point is at most this far above the scan's
     fitted ground stands on it, m: a pole, a wall or a building (a sphere
@@ -929,48 +976,3 @@ class StructureParams:
         _check_ranges(self, {"max_part_radius_m": (0.05, 100.0, False),
                              "ground_contact_m": (0.0, 100.0, True),
                              "thin_std_m": (0.0, 100.0, True)})
-
-
-
-@dataclass(frozen=True)
-class AllParams:
-    """All parameter groups of one run."""
-
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    control: ControllerParams = field(default_factory=ControllerParams)
-    sensor: LidarParams = field(default_factory=LidarParams)
-    tracking: TrackingParams = field(default_factory=TrackingParams)
-    guidance: TubeParams = field(default_factory=TubeParams)
-    cone: ConeParams = field(default_factory=ConeParams)
-    sim: SimParams = field(default_factory=SimParams)
-    faults: FaultParams = field(default_factory=FaultParams)
-    vo: VOParams = field(default_factory=VOParams)
-    orca: ORCAParams = field(default_factory=ORCAParams)
-    tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
-    ground: GroundSegmentationParams = field(default_factory=GroundSegmentationParams)
-    structure: StructureParams = field(default_factory=StructureParams)
-
-    def __post_init__(self) -> None:
-        # The loop owns the rates: the scan period is sensor_every_ticks control
-        # ticks, so the sensor's nominal rate must agree with it.
-        period = self.sim.scan_period_s
-        if abs(self.sensor.rate_hz * period - 1.0) > 1e-6:
-            raise ValueError(
-                f"sensor.rate_hz = {self.sensor.rate_hz} disagrees with the loop's scan period "
-                f"sim.dt_s * sim.sensor_every_ticks = {period:g} s "
-                f"({1.0 / period:g} Hz); change sim.sensor_every_ticks with it"
-            )
-
-    @property
-    def guidance_speed_mps(self) -> float:
-        """v_avg of eq. (13), m/s: ``guidance.v_avg`` if set, else this run's
-        ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
-        v = self.guidance.v_avg
-        return self.control.cruise_speed_mps if v is None else v
-
-    @property
-    def floor_margin_m(self) -> float:
-        """Floor constraint height above the fitted ground, m:
-        ``ground.floor_margin_m`` if set, else ``tracking.safety_margin_m``."""
-        m = self.ground.floor_margin_m
-        return self.tracking.safety_margin_m if m is None else m
