@@ -209,3 +209,22 @@ def test_a_wall_close_by_is_split_on_voxels_within_the_bound():
         assert d <= lim + 1e-9 and sph.radius == pytest.approx(d + TP.safety_margin_m)
     # A wall of 20 m x 10 m seen from 4 m: tens of parts, each well filled.
     assert 30 <= out.static.n_clusters <= 120
+
+
+@pytest.mark.parametrize(("centre", "radius"), [((-0.3, 0.4, 3.8), 1.9), ((0.5, -0.2, 4.0), 2.6),
+                                                ((0.0, 0.0, 2.2), 1.0)])
+def test_a_sphere_close_below_is_not_the_ground(centre, radius):
+    """The cap of a sphere 1-2 m below the sensor fills the lower field; with
+    clutter it once passed for the ground (all but a few thousand of its
+    points lost to clustering). Now: no ground, one sphere cluster."""
+    rng = np.random.default_rng(5)
+    origin = np.zeros(3)
+    scan = lidar_scan(origin, [centre], [radius], NOISY, rng=rng)
+    d = rng.normal(size=(1000, 3))
+    clutter = d / np.linalg.norm(d, axis=1, keepdims=True) * (20.0 * rng.random(1000)[:, None]
+                                                              ** (1 / 3))
+    pts = np.vstack([scan.points, clutter])
+    out = perceive_scene(pts, TP, origin)
+    assert not out.floor_found and not out.ground.mask.any()
+    big = max(out.moving.spheres, key=lambda s: s.n_points)
+    assert big.n_points >= len(scan.points)  # every point of the sphere is clustered

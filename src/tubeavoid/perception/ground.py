@@ -21,7 +21,7 @@ The remaining points go to clustering; the plane is the floor for guidance.
    then once on those within ``max_height_m``.
 4. Accepted only if its normal is within ``max_tilt_deg`` of the vertical, at
    least ``min_points`` points lie within ``max_height_m`` of it, at most
-   ``max_below_fraction`` of that number lie farther than ``fit_band_m`` below
+   ``max_below_fraction`` of that number lie farther than ``max_height_m`` below
    it, and the sensor (when given) is above it. Otherwise: no ground.
 
 Randomness comes from a ``numpy.random.Generator`` seeded with
@@ -240,7 +240,7 @@ def segment_ground(
             return _no_ground(n)
     height = _heights(p, nrm, off)
     inliers = int(np.count_nonzero(np.abs(height) <= h_max))
-    n_below = int(np.count_nonzero(height < -band))
+    n_below = int(np.count_nonzero(height < -h_max))
     if inliers < params.min_points or n_below > params.max_below_fraction * inliers:
         return _no_ground(n)
     mask = height <= h_max
