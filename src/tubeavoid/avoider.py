@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from tubeavoid.guidance.floor import floor_setpoint
+from tubeavoid.guidance.floor import floor_setpoint, floor_sphere
 from tubeavoid.guidance.prediction import (
     as_vector3,
     predict_obstacle_position,
@@ -61,7 +61,13 @@ from tubeavoid.perception.pipeline import PerceptionOutput, perceive_scene
 from tubeavoid.tracking.manager import TrackManager
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate, TrackerOutput
 
-__all__ = ["STATIC_ID_BASE", "Avoider", "AvoiderOutput", "estimates_at", "setpoint_for"]
+__all__ = [
+    "FLOOR_ID", "STATIC_ID_BASE", "Avoider", "AvoiderOutput", "estimates_at", "setpoint_for",
+]
+
+FLOOR_ID = 999_999
+"""Id of the floor's obstacle in ``AvoiderOutput.track_ids`` when a decision
+was taken again with it (:func:`tubeavoid.guidance.floor.floor_sphere`)."""
 
 STATIC_ID_BASE = 1_000_000
 """Id of the first static part of a scan in ``AvoiderOutput.track_ids`` (then
@@ -102,7 +108,10 @@ class AvoiderOutput:
         Static parts of the latest delivered scan (their spheres are the
         estimates with ids from ``STATIC_ID_BASE``); None before the first scan.
     floor_applied : bool
-        The setpoint was moved up onto the floor (ground + margin).
+        The setpoint was moved up onto the floor (ground + margin). When the
+        law's first decision avoided downwards below the floor, the decision
+        was taken again with the floor as a sphere at rest below the vehicle
+        (id :data:`FLOOR_ID` among the estimates).
     """
 
     setpoint: np.ndarray
@@ -306,6 +315,16 @@ class Avoider:
             # The floor of guidance (tubeavoid.guidance.floor): "none" flies
             # straight to its goal, as the reference it is.
             lifted = floor_setpoint(setpoint, gr.normal, gr.offset_m, self._floor_margin)
+            if lifted is not setpoint and decision is not None and decision.avoid:
+                # The law avoided downwards, into the floor: decide again with
+                # the floor below the vehicle as an obstacle at rest, so that
+                # the law picks a way around or over instead of one that the
+                # projection would flatten (tubeavoid.guidance.floor).
+                estimates.append(floor_sphere(pos, gr.normal, gr.offset_m, self._floor_margin))
+                ids.append(FLOOR_ID)
+                decision = self._guide(pos, vel, goal_v, estimates)
+                setpoint = setpoint_for(decision, goal_v)
+                lifted = floor_setpoint(setpoint, gr.normal, gr.offset_m, self._floor_margin)
             floor_applied = lifted is not setpoint
             setpoint = lifted
         hold_s = self._pipeline.tracking.stale_scan_hold_s

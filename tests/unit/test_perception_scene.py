@@ -228,3 +228,55 @@ def test_a_sphere_close_below_is_not_the_ground(centre, radius):
     assert not out.floor_found and not out.ground.mask.any()
     big = max(out.moving.spheres, key=lambda s: s.n_points)
     assert big.n_points >= len(scan.points)  # every point of the sphere is clustered
+
+
+def test_floor_sphere_touches_the_floor_below_the_vehicle():
+    from tubeavoid.guidance.floor import floor_sphere
+
+    g = GroundPlane(5.0, slope_deg=4.0, slope_azimuth_deg=120.0)
+    uav = np.array([3.0, -2.0, 1.0])
+    e = floor_sphere(uav, g.normal, g.offset_m, 2.0, depth_m=5.0)
+    assert e.radius == 7.0 and not e.velocity.any() and not e.acceleration.any()
+    # Its top, right below the vehicle, is the floor: 2 m above the ground.
+    top = e.position + e.radius * g.normal
+    assert floor_height(top, g.normal, g.offset_m) == pytest.approx(2.0, abs=1e-12)
+    np.testing.assert_allclose(np.cross(uav - e.position, g.normal), 0.0, atol=1e-12)
+    h = floor_height(uav, g.normal, g.offset_m)
+    assert np.linalg.norm(uav - e.position) - e.radius == pytest.approx(h - 2.0, abs=1e-12)
+
+
+def test_a_law_that_avoids_into_the_floor_decides_again_with_it():
+    """A static part ahead whose bottom reaches below the floor, the vehicle
+    2.2 m above the ground: a law whose first decision dives below the floor
+    decides again with the floor sphere (id FLOOR_ID); every final setpoint
+    is above the floor."""
+    from tubeavoid.avoider import FLOOR_ID
+    from tubeavoid.perception.bounding import BoundingSphere
+    from tubeavoid.perception.pipeline import PerceptionOutput
+    from tubeavoid.types import ObstacleEstimate
+
+    origin = np.array([0.0, 0.0, 2.8])
+    vel, goal = np.array([3.0, 0.0, 0.0]), np.array([30.0, 0.0, 2.8])
+    ground_scan = lidar_scan(origin, np.zeros((0, 3)), np.zeros(0), LidarParams(),
+                             statics=[GroundPlane(5.0)])
+    c = np.array([7.0, 0.3, 2.2])
+    part = BoundingSphere(c, 3.2, 10, "centroid", c, float("nan"), float("nan"), 1.2)
+    redecided = []
+    for law in ("tube", "tube-safe", "cone", "vo", "orca"):
+        av = Avoider(AllParams(), law)
+        av.step(0.0, ground_scan.points, origin, vel, goal)
+        av._static = PerceptionOutput((part,), (np.tile(c, (10, 1)),))
+        first = av._guide(origin, vel, goal, [ObstacleEstimate(c, np.zeros(3), np.zeros(3), 3.2)])
+        out = av.step(0.05, None, origin, vel, goal)  # a lost scan: ground and part kept
+        assert first.avoid and out.ground.found
+        assert out.ground.height_above(out.setpoint) >= 2.0 - 1e-9
+        below = first.aiming_point is not None and out.ground.height_above(
+            first.aiming_point) < 2.0
+        assert (FLOOR_ID in out.track_ids) == below
+        if below:
+            redecided.append(law)
+            k = out.track_ids.index(FLOOR_ID)
+            assert out.estimates[k].radius == pytest.approx(7.0)
+    # Measured: all five laws first dive under the part, below the floor; with
+    # the floor sphere they pass beside it (1.2 to 2.3 m further sideways).
+    assert redecided == ["tube", "tube-safe", "cone", "vo", "orca"]

@@ -22,19 +22,31 @@ a floor test inside each law's candidate generation:
 * It holds for every law without touching them (``tube_safe.py`` included),
   and costs one dot product per decision.
 
-What it does not do: re-check the projected point against the obstacles.
-The laws re-plan at every scan (20 Hz) from the vehicle's real state, and
-only an aiming point that wanted to pass BELOW an obstacle is changed; one
-that passes above or beside it is not. Rejecting candidates below the floor
-inside each law (so that the law picks its best admissible candidate) would
-be tighter; it needs the floor in every law's signature.
+What the projection alone does not do is re-check the lifted point against
+the obstacles: a law that avoids a sphere by diving under it, pressed onto
+the floor, keeps choosing "down" and is flattened onto the floor in front of
+the sphere (an urban campaign encounter collided so). So when a law's
+avoiding decision lies below the floor, the Avoider decides once more with
+the floor as one more obstacle at rest (:func:`floor_sphere`): a sphere whose
+top touches the floor right below the vehicle. Every law then sees "down" as
+blocked and chooses sideways or over; the projection still bounds the result.
+A decision above the floor is never taken twice, so flight away from the
+ground is unchanged.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["floor_height", "floor_setpoint"]
+from tubeavoid.types import ObstacleEstimate
+
+__all__ = ["FLOOR_SPHERE_DEPTH_M", "floor_height", "floor_setpoint", "floor_sphere"]
+
+FLOOR_SPHERE_DEPTH_M = 5.0
+"""Depth of the floor sphere's centre below the ground, m (:func:`floor_sphere`).
+Its top touches the floor right below the vehicle; deeper is flatter (closer
+to the plane) but larger: the 5 km sphere of issue 17 paralysed the tube,
+a 7 m one (with the 2 m margin) is one more obstacle of the campaign's size."""
 
 
 def floor_height(point: np.ndarray, normal: np.ndarray, offset_m: float) -> float:
@@ -69,3 +81,39 @@ def floor_setpoint(
     if h >= margin_m:
         return setpoint
     return np.asarray(setpoint, dtype=float) + (margin_m - h) * np.asarray(normal, dtype=float)
+
+
+def floor_sphere(
+    position: np.ndarray,
+    normal: np.ndarray,
+    offset_m: float,
+    margin_m: float,
+    depth_m: float = FLOOR_SPHERE_DEPTH_M,
+) -> ObstacleEstimate:
+    """The floor below the vehicle as an obstacle at rest for any guidance law.
+
+    Parameters
+    ----------
+    position : ndarray, shape (3,)
+        Vehicle position, NED, m.
+    normal, offset_m :
+        The fitted ground plane (:func:`floor_setpoint`).
+    margin_m : float
+        Floor height above the ground, m.
+    depth_m : float
+        Depth of the sphere's centre below the ground, m.
+
+    Returns
+    -------
+    ObstacleEstimate
+        Centre ``depth_m`` below the ground point under the vehicle (along
+        the normal), r_s = ``depth_m + margin_m``: its top is the floor right
+        below the vehicle, and a vehicle above the floor is outside it. Zero
+        velocity and acceleration.
+    """
+    p = np.asarray(position, dtype=float)
+    n = np.asarray(normal, dtype=float)
+    h = floor_height(p, n, offset_m)
+    centre = p - (h + depth_m) * n
+    zero = np.zeros(3)
+    return ObstacleEstimate(centre, zero, zero.copy(), float(depth_m + margin_m))
