@@ -843,6 +843,11 @@ class AllParams:
     vo: VOParams = field(default_factory=VOParams)
     orca: ORCAParams = field(default_factory=ORCAParams)
     tube_safe: TubeSafeParams = field(default_factory=TubeSafeParams)
+    # Defined below this class: looked up when an AllParams is made.
+    ground: GroundSegmentationParams = field(
+        default_factory=lambda: GroundSegmentationParams()
+    )
+    structure: StructureParams = field(default_factory=lambda: StructureParams())
 
     def __post_init__(self) -> None:
         # The loop owns the rates: the scan period is sensor_every_ticks control
@@ -861,6 +866,13 @@ class AllParams:
         ``control.cruise_speed_mps`` (one source for the vehicle's speed)."""
         v = self.guidance.v_avg
         return self.control.cruise_speed_mps if v is None else v
+
+    @property
+    def floor_margin_m(self) -> float:
+        """Floor constraint height above the fitted ground, m:
+        ``ground.floor_margin_m`` if set, else ``tracking.safety_margin_m``."""
+        m = self.ground.floor_margin_m
+        return self.tracking.safety_margin_m if m is None else m
 
 
 @dataclass(frozen=True)
@@ -909,10 +921,15 @@ class GroundSegmentationParams:
     no ground. Clutter planes of a few points are not the ground; the ground
     3-10 m below returns tens of thousands."""
     max_below_fraction: float = 0.05
-    """A plane with more points farther than ``fit_band_m`` below it than
+    """A plane with more points farther than ``max_height_m`` below it than
     this fraction of its inliers is not the ground (a sphere's top, a roof
-    seen from above). 5 %: 1000 clutter points per scan put about 400 below a
-    ground 3 m down, 0.5 % of its 86,000 returns."""
+    seen from above): nothing lies below the ground but range-noise tails and
+    clutter. 5 %: 1000 clutter points per scan put about 400 below a ground
+    3 m down, 0.5 % of its 86,000 returns. Counted beyond ``max_height_m``
+    (not ``fit_band_m``): the top cap of a sphere 1-4 m below the sensor fills
+    the lower field with points that mostly lie within the 0.25 m band of a
+    plane fitted into the cap; it was taken as ground in 7 of 300 such scans
+    (up to 56,000 of its points lost), and in none since."""
     ransac_hypotheses: int = 64
     """Triplets drawn. With 70 % of the points on the ground, a triplet is all
     ground with probability 0.34: the chance that none of 64 is, 3e-12; the
@@ -929,10 +946,23 @@ class GroundSegmentationParams:
     seed: int = 0
     """Seed of the sampler's own numpy Generator (no global random state):
     the same points give the same segmentation."""
+    enabled: bool = True
+    """Segment the ground in the onboard pipeline (:class:`tubeavoid.avoider.Avoider`).
+    On a scan without ground returns no plane is accepted and nothing changes,
+    so the default costs only the fit; false skips it (and the floor)."""
+    floor_margin_m: float | None = None
+    """Floor constraint of guidance, m: no setpoint, hence no straight path to
+    one, lower than this above the fitted ground (NED: height ``n . p + d``
+    below it is forbidden). None: ``TrackingParams.safety_margin_m`` (2 m),
+    the clearance every obstacle sphere gets."""
 
     def __post_init__(self) -> None:
         _check_int(self, "min_points", "ransac_hypotheses", "sample_points",
                    "refine_points", "refine_iterations", "seed")
+        if not isinstance(self.enabled, bool):
+            raise ValueError("GroundSegmentationParams.enabled must be true or false")
+        if self.floor_margin_m is not None:
+            _check_ranges(self, {"floor_margin_m": (0.0, 100.0, True)})
         _check_ranges(self, {
             "max_height_m": _POS, "max_range_residual_m": _POS, "fit_band_m": _POS,
             "max_tilt_deg": (0.0, 45.0, False),
@@ -946,3 +976,51 @@ class GroundSegmentationParams:
                 "GroundSegmentationParams.fit_band_m must be >= max_height_m, "
                 f"got {self.fit_band_m!r} < {self.max_height_m!r}"
             )
+
+
+@dataclass(frozen=True)
+class StructureParams:
+    """Large static structure (poles, walls, buildings) in the onboard pipeline.
+
+    A cluster is structure when no sphere fits it (its bounding sphere is not
+    a ``"fit"``: a sphere obstacle's cap fits one), its points reach more
+    than ``max_part_radius_m`` from its centre, and it either stands on the
+    ground fitted on the same scan (its lowest point within
+    ``ground_contact_m`` of the plane) or is thin (the smallest principal
+    standard deviation of its points at most ``thin_std_m``: a wall, a
+    pole). A structure cluster is cut into parts of bounded radius
+    (:func:`tubeavoid.perception.split.split_cluster`), each bounded by a
+    sphere (centroid, farthest point plus the safety margin) that guidance
+    sees as an obstacle at rest, so that every law handles poles and walls
+    without a new guidance law. The merged cloud of two spheres flying close
+    together (no fit, large, but neither thin nor on the ground) stays a
+    sphere cluster for the tracker, which splits it by the tracks' predictions.
+    """
+
+    enabled: bool = True
+    """Split structure clusters into static parts (false: every cluster is
+    tracked as a sphere, as in the paper)."""
+    max_part_radius_m: float = 1.5
+    """Largest distance from a part's centroid to its points, m, and the
+    extent above which a cluster without a sphere fit is structure. With the
+    2 m margin a part's keep-out sphere is at most 3.5 m: a 12 m pole becomes
+    a column of such spheres instead of one sphere of 8 m. A sphere obstacle
+    (the campaign's: radius up to 3 m) is split only when its cap fits no
+    sphere and it also stands on the ground or is thin."""
+    ground_contact_m: float = 0.5
+    """A cluster whose lowest point is at most this far above the scan's
+    fitted ground stands on it, m: a pole, a wall or a building (a sphere
+    resting on the ground fits a sphere and is not split). The ground
+    segmentation keeps the lowest 0.02-0.08 m of what stands on it."""
+    thin_std_m: float = 0.15
+    """A cluster whose smallest principal standard deviation is at most this
+    is thin, m: a wall seen from one side (range noise, 0.02 m) or a pole
+    (the visible half of a 0.3 m trunk: about 0.1 m). Two merged sphere caps
+    are a metre or more thick."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError("StructureParams.enabled must be true or false")
+        _check_ranges(self, {"max_part_radius_m": (0.05, 100.0, False),
+                             "ground_contact_m": (0.0, 100.0, True),
+                             "thin_std_m": (0.0, 100.0, True)})
