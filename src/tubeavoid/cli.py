@@ -55,8 +55,8 @@ def cli() -> None:
 
 @cli.command()
 @click.argument("scenario")
-@click.option("--algorithm", "-a", type=AlgorithmChoice(), default="tube", show_default=True,
-              help="Guidance algorithm.")
+@click.option("--algorithm", "-a", type=AlgorithmChoice(), default="tube-safe", show_default=True,
+              help="Guidance algorithm (the paper's is 'tube').")
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Seed of the run's random generator (sensor noise, dropout, clutter).")
 @click.option("--out", type=click.Path(file_okay=False), default=None,

@@ -164,7 +164,7 @@ def _common_options(func: Callable) -> Callable:
                      help="Number of encounters."),
         click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
                      help="Campaign seed: the same seed gives the same encounters."),
-        click.option("--algorithms", default="tube,cone,none", show_default=True,
+        click.option("--algorithms", default="tube-safe,tube,cone,none", show_default=True,
                      callback=_algorithms, cls=_AlgorithmsOption),
         click.option("--workers", type=click.IntRange(min=1), default=None,
                      help="Local worker processes [default: the core count]."),

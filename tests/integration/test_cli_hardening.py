@@ -91,9 +91,9 @@ def test_folder_without_permission_fails_before_any_work(tmp_path, capsys, no_si
 
 
 def test_run_into_a_file_name_taken_by_a_folder(tmp_path, capsys, no_sim):
-    (tmp_path / "sim1-tube.json").mkdir()
+    (tmp_path / "sim1-tube-safe.json").mkdir()  # the default algorithm's file
     rc, _, err = _main(capsys, "run", "sim1", "--quiet", "--out", str(tmp_path))
-    assert rc == 2 and "cannot write sim1-tube.json: it is a folder" in _one_error_line(err)
+    assert rc == 2 and "cannot write sim1-tube-safe.json: it is a folder" in _one_error_line(err)
 
 
 # ----------------------------------------------------------------- flag bounds

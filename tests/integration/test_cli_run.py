@@ -71,8 +71,9 @@ def test_obstacle_free_flight_reaches_goal(tmp_path):
     assert 30.0 / cruise + cruise / (2.0 * a_tilt) <= s["goal_time_s"] <= 30.0 / cruise + 1.5
     assert s["max_tilt_deg"] <= 20.5
     assert s["obstacles"] == [] and s["tracks"] == []
-    assert (tmp_path / "out" / "free-tube.npz").is_file()
-    saved = json.loads((tmp_path / "out" / "free-tube.json").read_text())
+    assert s["algorithm"] == "tube-safe"  # the default
+    assert (tmp_path / "out" / "free-tube-safe.npz").is_file()
+    saved = json.loads((tmp_path / "out" / "free-tube-safe.json").read_text())
     assert saved["goal_time_s"] == s["goal_time_s"]
 
 

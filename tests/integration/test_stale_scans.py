@@ -55,7 +55,7 @@ def test_without_the_burst_both_pass_clear(algorithm):
     assert seps.min() > 1.5  # tube 1.60 m, tube-safe 2.44 m measured
 
 
-def test_a_scan_dropout_burst_makes_tube_safe_hold_and_the_tube_collide():
+def test_a_scan_dropout_burst_makes_tube_safe_hold():
     seps, stale, speed = _fly("tube-safe", BURST)
     flags = [t for t, s in stale.items() if s]
     # 0.3 s after the last scan (1.45 s): stale from 1.8 s until scans return at 4.0 s.
@@ -63,7 +63,11 @@ def test_a_scan_dropout_burst_makes_tube_safe_hold_and_the_tube_collide():
     assert len(flags) == round((3.95 - 1.8) / 0.05) + 1
     assert speed[3.95] < 0.05  # braked to a hold (from 3.6 m/s)
     assert seps.min() > 2.0  # 4.13 m measured: the sphere crosses in front
-    tube_seps, tube_stale, tube_speed = _fly("tube", BURST)
-    assert not any(tube_stale.values())
-    assert tube_speed[3.95] > 3.0  # flew on at cruise on the old tracks
-    assert tube_seps.min() < 0.0  # and through the sphere
+
+
+@pytest.mark.parametrize("algorithm", ["tube", "cone", "vo", "orca"])
+def test_without_the_rule_a_law_flies_on_old_tracks_into_the_sphere(algorithm):
+    seps, stale, speed = _fly(algorithm, BURST)
+    assert not any(stale.values())
+    assert speed[3.95] > 3.0  # at cruise on the old tracks
+    assert seps.min() < 0.0  # through the sphere (-1.08 m measured for each)

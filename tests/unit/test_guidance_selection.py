@@ -206,13 +206,16 @@ def test_first_passing_with_a_second_check_walks_on_past_its_rejections(seed):
     vetoed = set(int(i) for i in passing[: min(300, passing.size - 1)])
     calls = []
 
-    def accept(i):
-        calls.append(i)
-        return -0.25 if i in vetoed else 1.0
+    def accept(idx):
+        calls.extend(int(i) for i in idx)
+        return np.array([-0.25 if int(i) in vetoed else 1.0 for i in idx])
 
     res = first_passing(keys, checker, accept=accept)
     want = next(int(i) for i in passing if int(i) not in vetoed)
     assert res.passed and res.index == want
     assert res.n_rejected == int(np.flatnonzero(order == want)[0])
-    assert calls == [int(i) for i in passing[: len(calls)]]  # only passing ones, in rank order
-    assert calls[-1] == want and len(calls) == len(vetoed) + 1
+    # Asked only about candidates that pass the straight check, in rank order,
+    # each once, up to at most a block past the answer.
+    assert calls == [int(i) for i in passing[: len(calls)]]
+    assert want in calls and set(vetoed) <= set(calls)
+    assert res.clearance == pytest.approx(min(exact[want], 1.0))

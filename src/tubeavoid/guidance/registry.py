@@ -187,7 +187,7 @@ REGISTRY: dict[str, GuidanceLaw] = {
 ALGORITHMS: tuple[str, ...] = tuple(REGISTRY)
 """Registered algorithm names."""
 
-DEFAULT_ALGORITHM = "tube"
+DEFAULT_ALGORITHM = "tube-safe"
 """Algorithm of ``tubeavoid run``, ``tubeavoid campaign`` and ``Avoider()``."""
 
 

@@ -632,9 +632,10 @@ def first_passing(
         When every candidate fails, search the largest-clearance one (the
         tube's fallback); False returns ``index`` None at once.
     accept : callable, optional
-        A second check, ``accept(i) -> clearance`` (m), of a candidate that
-        passed this one; a result <= 0 rejects it (its clearance becomes that
-        value) and the walk goes on from the next rank. Default: none.
+        A second check, ``accept(idx) -> clearances`` (m, vectorised over
+        candidate indices), of candidates that pass this one: the result is
+        the first candidate in key order passing both, a clearance being the
+        smaller of the two. Default: none.
 
     Returns
     -------
@@ -653,18 +654,28 @@ def first_passing(
     state = np.full(n, _PARTIAL, dtype=np.int8)
     args = checker._args()
     ranked = np.sort(keys)
-    start = 0
+    start, group = 0, 8
     while True:
         rank, i = _ranked_first_pass(ranked, *args, checker._source, bound, state, start)
         if rank < 0:
             break
         if accept is None:
             return SelectionResult(int(i), True, int(rank), float(bound[i]))
-        extra = float(accept(int(i)))
-        bound[i] = min(float(bound[i]), extra)
-        if extra > 0.0:
-            return SelectionResult(int(i), True, int(rank), float(bound[i]))
-        start = int(rank) + 1
+        # The second check on a block from the first straight survivor on (both
+        # checks vectorised); the first candidate passing both wins.
+        hi = min(n, int(rank) + group)
+        block = ranked[rank:hi] % n
+        clear = FlightChecker.clearance(checker, block)
+        ok = np.flatnonzero(clear > 0.0)
+        if ok.size:
+            clear[ok] = np.minimum(clear[ok], np.asarray(accept(block[ok]), dtype=float))
+        bound[block] = clear
+        state[block] = _EXACT
+        good = np.flatnonzero(clear > 0.0)
+        if good.size:
+            j = int(good[0])
+            return SelectionResult(int(block[j]), True, int(rank) + j, float(clear[j]))
+        start, group = hi, min(2 * group, 4096)
     if not find_best:
         return SelectionResult(None, False, n, -np.inf)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound

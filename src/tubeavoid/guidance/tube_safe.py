@@ -174,7 +174,7 @@ class TurnChecker(FlightChecker):
     fails keeps its straight clearance), so the screening bounds stay upper
     bounds and only the straight check's survivors are flown again. The
     selection runs the straight check compiled and calls
-    :meth:`turn_clearance_of` on each candidate it passes (``accept`` of
+    :meth:`turn_clearances` on the candidates it passes (``accept`` of
     :func:`~tubeavoid.guidance.selection.first_passing`); :meth:`clearance`
     gives the same values for verdicts and logs.
 
@@ -210,10 +210,10 @@ class TurnChecker(FlightChecker):
         base[ok] = np.minimum(base[ok], self._turn_clearance(idx[ok]))
         return base
 
-    def turn_clearance_of(self, i: int) -> float:
-        """Clearance of candidate ``i``'s turning flight, m (the ``accept`` check
-        of :func:`~tubeavoid.guidance.selection.first_passing`)."""
-        return float(self._turn_clearance(np.array([i], dtype=np.intp))[0])
+    def turn_clearances(self, idx: np.ndarray) -> np.ndarray:
+        """Clearance of each candidate's turning flight, m, (len(idx),) (the
+        ``accept`` check of :func:`~tubeavoid.guidance.selection.first_passing`)."""
+        return self._turn_clearance(np.asarray(idx, dtype=np.intp))
 
     def _relative(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sample times (K,), ``b = r + v t - c(t)`` (K, n, 3) for the vehicle held
@@ -387,7 +387,7 @@ def tube_safe_aiming_point(
                 r0, cand, P0, V0, A, radii, speed, prm.detect_step, source,
                 r_now=r, v_now=v, P_now=P, V_now=V, accel=sp.turn_accel, delay=sp.turn_delay_s,
             )
-            accept = checker.turn_clearance_of
+            accept = checker.turn_clearances
         else:
             checker = FlightChecker(r0, cand, P0, V0, A, radii, speed, prm.detect_step, source)
             accept = None
