@@ -187,35 +187,3 @@ def test_ranking_keys_compiled_pass_equals_the_formula(n):
     score[::3] = np.round(score[::3], 5)
     want = np.rint(score / 1e-6).astype(np.int64) * n + np.arange(n)
     assert np.array_equal(ranking_keys(score, 1e-6), want)
-
-
-@pytest.mark.parametrize("seed", range(3))
-def test_first_passing_with_a_second_check_walks_on_past_its_rejections(seed):
-    """``accept`` vetoes some passing candidates (here every other one by
-    index, across block boundaries too): the result is the lowest-ranked
-    candidate that passes both checks, with the veto's clearance recorded."""
-    r, targets, P, V, A, R = _scene(seed, m=3000)
-    rng = np.random.default_rng(seed)
-    keys = ranking_keys(rng.uniform(0, 10, targets.shape[0]), 1e-6)
-    checker = FlightChecker(r, np.ascontiguousarray(targets.T), P, V, A, R, 3.4, 0.05)
-    exact = checker.clearance(np.arange(targets.shape[0]))
-    order = np.argsort(keys)
-    passing = order[exact[order] > 0.0]
-    if passing.size < 3:
-        pytest.skip("scene with too few passing candidates")
-    vetoed = set(int(i) for i in passing[: min(300, passing.size - 1)])
-    calls = []
-
-    def accept(idx):
-        calls.extend(int(i) for i in idx)
-        return np.array([-0.25 if int(i) in vetoed else 1.0 for i in idx])
-
-    res = first_passing(keys, checker, accept=accept)
-    want = next(int(i) for i in passing if int(i) not in vetoed)
-    assert res.passed and res.index == want
-    assert res.n_rejected == int(np.flatnonzero(order == want)[0])
-    # Asked only about candidates that pass the straight check, in rank order,
-    # each once, up to at most a block past the answer.
-    assert calls == [int(i) for i in passing[: len(calls)]]
-    assert want in calls and set(vetoed) <= set(calls)
-    assert res.clearance == pytest.approx(min(exact[want], 1.0))

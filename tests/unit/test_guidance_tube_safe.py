@@ -191,7 +191,7 @@ def test_turn_check_follows_the_turning_flight_and_rejects_a_cut_corner():
     chk = _turn_checker(r, v, p, obs, accel, 0.1)
     straight = path_clearances(r, p.T, *_arrays(obs), SPEED, 0.05)
     assert straight[0] == pytest.approx(2.0, abs=1e-3)  # sampled every 0.18 m
-    turn = chk._turn_clearance(np.array([0]))[0]
+    turn = chk.turn_clearances(np.array([0]))[0]
     assert turn < -0.3  # the corner of the turn is inside the sphere
     assert chk.clearance(np.array([0]))[0] == pytest.approx(turn)
     # The closed form matches an explicit integration of the same model (0.05 s samples).
@@ -207,7 +207,7 @@ def test_turn_check_changes_nothing_when_already_flying_at_the_candidate():
     chk = _turn_checker(r, v, p, obs, 3.57, 0.0)
     P, V, A, R = _arrays(obs)
     straight = path_clearances(r, p.T, P, V, A, R, SPEED, 0.05)[0]
-    turn = chk._turn_clearance(np.array([0]))[0]
+    turn = chk.turn_clearances(np.array([0]))[0]
     assert turn == pytest.approx(straight, abs=2e-3)
 
 
@@ -224,7 +224,7 @@ def test_turn_check_steers_tube_safe_away_from_a_candidate_it_cannot_fly():
     assert on.avoid and off.avoid and on.fallback is None and off.fallback is None
 
     def turn(d):
-        return _turn_checker(r, v, d.aiming_point[:, None], obs, accel, 0.1)._turn_clearance(
+        return _turn_checker(r, v, d.aiming_point[:, None], obs, accel, 0.1).turn_clearances(
             np.array([0]))[0]
 
     assert turn(off) < -0.1
@@ -266,3 +266,29 @@ def test_escape_with_the_turn_model_picks_an_exit_the_vehicle_can_fly():
     c_on = _ramp_min_clearance(r, v, u_on, P, V, R, acc, 0.1, 0.5, 2.0)
     c_off = _ramp_min_clearance(r, v, u_off, P, V, R, acc, 0.1, 0.5, 2.0)
     assert c_on > c_off + 0.5
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_compiled_walk_picks_the_first_candidate_passing_both_checks(seed):
+    """first_passing with a TurnChecker: the lowest-ranked candidate whose
+    straight check and turning flight both pass (brute force over all)."""
+    from tubeavoid.guidance.selection import first_passing, ranking_keys
+
+    rng = np.random.default_rng(seed)
+    r, v = np.zeros(3), np.array([SPEED, rng.uniform(-1, 1), rng.uniform(-1, 1)])
+    obs = [_obs(rng.uniform([6, -5, -3], [14, 5, 3]), v=rng.uniform(-2, 2, 3),
+                radius=rng.uniform(1.5, 3.5)) for _ in range(3)]
+    cand = np.ascontiguousarray(rng.uniform([-2, -12, -8], [18, 12, 8], (2000, 3)).T)
+    P, V, A, R = _arrays(obs)
+    chk = TurnChecker(r, cand, P, V, A, R, SPEED, 0.05, None,
+                      r_now=r, v_now=v, P_now=P, V_now=V, accel=3.57, delay=0.1)
+    keys = ranking_keys(np.linalg.norm(cand.T - GOAL, axis=1), 1e-6)
+    res = first_passing(keys, chk, find_best=False)
+    order = np.argsort(keys)
+    both = chk.clearance(order) > 0.0
+    straight_only = path_clearances(r, cand.T[order], P, V, A, R, SPEED, 0.05) > 0.0
+    assert np.any(straight_only & ~both)  # the turn rejects some straight survivors
+    if both.any():
+        assert res.passed and res.index == order[int(np.argmax(both))]
+    else:
+        assert not res.passed

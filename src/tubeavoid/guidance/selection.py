@@ -34,7 +34,7 @@ several times faster on contiguous rows than on (N, 3) with a tiny last axis.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -387,12 +387,66 @@ def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
 
 
 @njit(cache=True)
-def _ranked_first_pass(sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, start):
+def _turn_one(px, py, pz, turn, tobs, v_avg):
+    """Least clearance (m) of the turning flight to candidate ``(px, py, pz)``.
+
+    ``turn`` = (r_now x, y, z, v_now x, y, z, accel, delay, step); ``tobs``
+    rows (P, V, A, r_s) of the obstacles now (eq. 2 from now). The vehicle
+    keeps ``v_now`` for ``delay``, then changes velocity at ``accel`` towards
+    ``w = v_avg * unit(p - r_now)`` and holds it; sampled every ``step`` up to
+    the straight time plus ``delay`` plus half the turn (see
+    :class:`tubeavoid.guidance.tube_safe.TurnChecker`)."""
+    rx, ry, rz, vx, vy, vz = turn[0], turn[1], turn[2], turn[3], turn[4], turn[5]
+    accel, delay, step = turn[6], turn[7], turn[8]
+    dx, dy, dz = px - rx, py - ry, pz - rz
+    lp = math.sqrt(dx * dx + dy * dy + dz * dz)
+    k = v_avg / max(lp, 1e-9)
+    ex, ey, ez = dx * k - vx, dy * k - vy, dz * k - vz  # w - v
+    T = math.sqrt(ex * ex + ey * ey + ez * ez) / accel
+    horizon = lp / v_avg + delay + 0.5 * T
+    n_k = int(math.ceil(horizon / step))
+    best = np.inf
+    for q in range(1, n_k + 1):
+        t = q * step
+        if t > horizon:
+            break
+        tt = max(t - delay, 0.0)
+        ramp = tt * tt / (2.0 * max(T, 1e-12)) if tt <= T else tt - 0.5 * T
+        x = rx + vx * t + ramp * ex
+        y = ry + vy * t + ramp * ey
+        z = rz + vz * t + ramp * ez
+        h = 0.5 * t * t
+        for j in range(tobs.shape[0]):
+            cx = tobs[j, 0] + tobs[j, 3] * t + tobs[j, 6] * h
+            cy = tobs[j, 1] + tobs[j, 4] * t + tobs[j, 7] * h
+            cz = tobs[j, 2] + tobs[j, 5] * t + tobs[j, 8] * h
+            gx, gy, gz = x - cx, y - cy, z - cz
+            c = math.sqrt(gx * gx + gy * gy + gz * gz) - tobs[j, 9]
+            if c < best:
+                best = c
+    return best
+
+
+@njit(cache=True)
+def _turn_many(idx, X, Y, Z, turn, tobs, v_avg) -> np.ndarray:
+    out = np.empty(idx.size)
+    for m in range(idx.size):
+        i = idx[m]
+        out[m] = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg)
+    return out
+
+
+@njit(cache=True)
+def _ranked_first_pass(
+    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, start, turn, tobs
+):
     """The first candidate in ascending key order whose flight passes: (rank,
     candidate), or (-1, -1). Keys end in the candidate index (``key % N``), so
     the sorted key values give the order. Every candidate visited gets an
     upper bound on its clearance in ``bound`` and its kind in ``state``. The
-    walk begins at rank ``start`` (0: the best-ranked candidate).
+    walk begins at rank ``start`` (0: the best-ranked candidate). With a turn
+    model (``tobs`` not empty, :func:`_turn_one`), a candidate must also pass
+    its turning flight; its clearance is then the smaller of the two.
 
     Candidates are taken in blocks: their own-obstacle screens first, in one
     vectorised loop, then one by one in rank order (:func:`_visit` for those
@@ -416,6 +470,10 @@ def _ranked_first_pass(sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound,
                 state[i] = _SCREENED
                 continue
             ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last)
+            if ok and tobs.shape[0] > 0:
+                c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg)
+                bound[i] = min(bound[i], c)
+                ok = c > 0.0
             if ok:
                 return s0 + m, i
     return -1, -1
@@ -521,6 +579,8 @@ class FlightChecker:
             if source is None or P.shape[0] == 1
             else np.ascontiguousarray(source, dtype=np.int64)
         )
+        # No turn model: the paper's straight check alone (a TurnChecker sets one).
+        self._turn = (np.zeros(9), np.zeros((0, 10)))
 
     def _args(self):
         return self.X, self.Y, self.Z, self.r, self.obs, self.v_avg, self.step
@@ -618,7 +678,6 @@ def first_passing(
     keys: np.ndarray,
     checker: FlightChecker,
     find_best: bool = True,
-    accept: Callable[[int], float] | None = None,
 ) -> SelectionResult:
     """First candidate in key order whose flight passes the check, found lazily.
 
@@ -631,11 +690,6 @@ def first_passing(
     find_best : bool
         When every candidate fails, search the largest-clearance one (the
         tube's fallback); False returns ``index`` None at once.
-    accept : callable, optional
-        A second check, ``accept(idx) -> clearances`` (m, vectorised over
-        candidate indices), of candidates that pass this one: the result is
-        the first candidate in key order passing both, a clearance being the
-        smaller of the two. Default: none.
 
     Returns
     -------
@@ -653,29 +707,11 @@ def first_passing(
     bound = np.full(n, np.inf)  # upper bounds on clearance, of the kind in `state`
     state = np.full(n, _PARTIAL, dtype=np.int8)
     args = checker._args()
-    ranked = np.sort(keys)
-    start, group = 0, 8
-    while True:
-        rank, i = _ranked_first_pass(ranked, *args, checker._source, bound, state, start)
-        if rank < 0:
-            break
-        if accept is None:
-            return SelectionResult(int(i), True, int(rank), float(bound[i]))
-        # The second check on a block from the first straight survivor on (both
-        # checks vectorised); the first candidate passing both wins.
-        hi = min(n, int(rank) + group)
-        block = ranked[rank:hi] % n
-        clear = FlightChecker.clearance(checker, block)
-        ok = np.flatnonzero(clear > 0.0)
-        if ok.size:
-            clear[ok] = np.minimum(clear[ok], np.asarray(accept(block[ok]), dtype=float))
-        bound[block] = clear
-        state[block] = _EXACT
-        good = np.flatnonzero(clear > 0.0)
-        if good.size:
-            j = int(good[0])
-            return SelectionResult(int(block[j]), True, int(rank) + j, float(clear[j]))
-        start, group = hi, min(2 * group, 4096)
+    turn, tobs = checker._turn
+    rank, i = _ranked_first_pass(
+        np.sort(keys), *args, checker._source, bound, state, 0, turn, tobs)
+    if rank >= 0:
+        return SelectionResult(int(i), True, int(rank), float(bound[i]))
     if not find_best:
         return SelectionResult(None, False, n, -np.inf)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound

@@ -69,6 +69,7 @@ from tubeavoid.guidance.prediction import (
 from tubeavoid.guidance.selection import (
     CheckVerdict,
     FlightChecker,
+    _turn_many,
     escape_point,
     first_passing,
     ranking_keys,
@@ -173,10 +174,9 @@ class TurnChecker(FlightChecker):
     passes the straight check gets the smaller of the two clearances (one that
     fails keeps its straight clearance), so the screening bounds stay upper
     bounds and only the straight check's survivors are flown again. The
-    selection runs the straight check compiled and calls
-    :meth:`turn_clearances` on the candidates it passes (``accept`` of
-    :func:`~tubeavoid.guidance.selection.first_passing`); :meth:`clearance`
-    gives the same values for verdicts and logs.
+    selection's compiled walk (:func:`~tubeavoid.guidance.selection.first_passing`)
+    flies the turn of each candidate the straight check passes, with the same
+    compiled function as :meth:`turn_clearances`.
 
     Parameters
     ----------
@@ -195,59 +195,28 @@ class TurnChecker(FlightChecker):
     def __init__(self, *args, r_now, v_now, P_now, V_now, accel: float, delay: float,
                  **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        self.r_now, self.v_now = r_now, v_now
-        self.P_now, self.V_now = P_now, V_now
-        self.accel, self.delay = float(accel), float(delay)
+        turn = np.empty(9)
+        turn[0:3], turn[3:6] = r_now, v_now
+        turn[6], turn[7], turn[8] = float(accel), float(delay), self.step
+        tobs = np.empty((P_now.shape[0], 10))
+        tobs[:, 0:3], tobs[:, 3:6], tobs[:, 6:9], tobs[:, 9] = P_now, V_now, self.A, self.R
+        self._turn = (turn, tobs)  # read by first_passing's compiled walk
 
     def clearance(self, idx: np.ndarray) -> np.ndarray:
         """Clearance of each candidate, m, (len(idx),): the straight flight's
         where it fails (<= 0), else the smaller of the straight and the turning
-        flight's. The turn is flown only for the straight check's survivors."""
+        flight's (the values the selection uses; for verdicts and logs)."""
         base = super().clearance(idx)
         ok = np.flatnonzero(base > 0.0)
         if ok.size == 0 or self.P.shape[0] == 0:
             return base
-        base[ok] = np.minimum(base[ok], self._turn_clearance(idx[ok]))
+        base[ok] = np.minimum(base[ok], self.turn_clearances(np.asarray(idx)[ok]))
         return base
 
     def turn_clearances(self, idx: np.ndarray) -> np.ndarray:
-        """Clearance of each candidate's turning flight, m, (len(idx),) (the
-        ``accept`` check of :func:`~tubeavoid.guidance.selection.first_passing`)."""
-        return self._turn_clearance(np.asarray(idx, dtype=np.intp))
-
-    def _relative(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Sample times (K,), ``b = r + v t - c(t)`` (K, n, 3) for the vehicle held
-        at ``v`` against eq. (2), and ``|b|^2`` (K, n), for K >= k samples (cached)."""
-        if getattr(self, "_k", 0) < k:
-            t = np.arange(1, k + 1) * self.step
-            D = self.r_now - self.P_now  # (n, 3)
-            W = self.v_now - self.V_now
-            b = D[None] + t[:, None, None] * W[None] - (0.5 * t * t)[:, None, None] * self.A[None]
-            self._t, self._b, self._bb = t, b, np.einsum("knj,knj->kn", b, b)
-            self._k = k
-        return self._t[:k], self._b[:k], self._bb[:k]
-
-    def _turn_clearance(self, idx: np.ndarray) -> np.ndarray:
-        p = np.stack([self.X.take(idx), self.Y.take(idx), self.Z.take(idx)], axis=1)  # (m, 3)
-        d = p - self.r_now
-        lp = np.sqrt((d * d).sum(axis=1))
-        w = d * (self.v_avg / np.maximum(lp, 1e-9))[:, None]
-        dv = w - self.v_now  # (m, 3)
-        dvv = (dv * dv).sum(axis=1)
-        turn = np.sqrt(dvv) / self.accel  # T, s
-        horizon = lp / self.v_avg + self.delay + 0.5 * turn  # (m,)
-        t, b, bb = self._relative(int(np.ceil(horizon.max() / self.step)))
-        tt = np.maximum(t[None, :] - self.delay, 0.0)  # (m, K)
-        T = turn[:, None]
-        ramp = np.where(tt <= T, tt * tt / (2.0 * np.maximum(T, 1e-12)), tt - 0.5 * T)
-        # |b + ramp dv|^2 = |b|^2 + 2 ramp (b . dv) + ramp^2 |dv|^2, (m, K, n)
-        bd = np.matmul(b, dv.T).transpose(2, 0, 1)  # (m, K, n)
-        bd *= 2.0 * ramp[:, :, None]
-        bd += bb[None]
-        bd += (ramp * ramp * dvv[:, None])[:, :, None]
-        clear = np.sqrt(np.maximum(bd, 0.0)) - self.R  # (m, K, n)
-        clear = np.where((t[None, :] <= horizon[:, None])[:, :, None], clear, np.inf)
-        return clear.min(axis=(1, 2))
+        """Least clearance of each candidate's turning flight, m, (len(idx),)."""
+        return _turn_many(np.asarray(idx, dtype=np.int64), self.X, self.Y, self.Z,
+                          *self._turn, self.v_avg)
 
 
 def tube_safe_aiming_point(
@@ -387,11 +356,9 @@ def tube_safe_aiming_point(
                 r0, cand, P0, V0, A, radii, speed, prm.detect_step, source,
                 r_now=r, v_now=v, P_now=P, V_now=V, accel=sp.turn_accel, delay=sp.turn_delay_s,
             )
-            accept = checker.turn_clearances
         else:
             checker = FlightChecker(r0, cand, P0, V0, A, radii, speed, prm.detect_step, source)
-            accept = None
-        res = first_passing(keys, checker, find_best=last and not exit_fallback, accept=accept)
+        res = first_passing(keys, checker, find_best=last and not exit_fallback)
         if res.passed:
             fallback = None if i == 0 else ("half_slack" if f > 0.0 else "no_slack")
             break
