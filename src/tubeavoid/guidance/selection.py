@@ -387,7 +387,7 @@ def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
 
 
 @njit(cache=True)
-def _turn_one(px, py, pz, turn, tobs, v_avg):
+def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False):
     """Least clearance (m) of the turning flight to candidate ``(px, py, pz)``.
 
     ``turn`` = (r_now x, y, z, v_now x, y, z, accel, delay, step); ``tobs``
@@ -395,7 +395,8 @@ def _turn_one(px, py, pz, turn, tobs, v_avg):
     keeps ``v_now`` for ``delay``, then changes velocity at ``accel`` towards
     ``w = v_avg * unit(p - r_now)`` and holds it; sampled every ``step`` up to
     the straight time plus ``delay`` plus half the turn (see
-    :class:`tubeavoid.guidance.tube_safe.TurnChecker`)."""
+    :class:`tubeavoid.guidance.tube_safe.TurnChecker`). With ``stop`` it
+    returns at the first sample <= 0 (then an upper bound, <= 0)."""
     rx, ry, rz, vx, vy, vz = turn[0], turn[1], turn[2], turn[3], turn[4], turn[5]
     accel, delay, step = turn[6], turn[7], turn[8]
     dx, dy, dz = px - rx, py - ry, pz - rz
@@ -424,6 +425,8 @@ def _turn_one(px, py, pz, turn, tobs, v_avg):
             c = math.sqrt(gx * gx + gy * gy + gz * gz) - tobs[j, 9]
             if c < best:
                 best = c
+        if stop and best <= 0.0:
+            return best
     return best
 
 
@@ -446,7 +449,9 @@ def _ranked_first_pass(
     upper bound on its clearance in ``bound`` and its kind in ``state``. The
     walk begins at rank ``start`` (0: the best-ranked candidate). With a turn
     model (``tobs`` not empty, :func:`_turn_one`), a candidate must also pass
-    its turning flight; its clearance is then the smaller of the two.
+    its turning flight; its clearance is then the smaller of the two (for one
+    the turn rejects, an upper bound <= 0: the largest-clearance fallback
+    ranks those by it).
 
     Candidates are taken in blocks: their own-obstacle screens first, in one
     vectorised loop, then one by one in rank order (:func:`_visit` for those
@@ -471,8 +476,8 @@ def _ranked_first_pass(
                 continue
             ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last)
             if ok and tobs.shape[0] > 0:
-                c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg)
-                bound[i] = min(bound[i], c)
+                c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True)
+                bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
                 ok = c > 0.0
             if ok:
                 return s0 + m, i
