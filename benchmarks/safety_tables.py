@@ -51,6 +51,8 @@ def merged_rows(folders: list[Path]) -> list[dict]:
 
 
 def _pct(s: dict, key: str) -> str:
+    if s.get(key) is None:  # no runs of that kind (e.g. no clear encounters)
+        return "–"
     lo, hi = s[f"{key}_ci95"]
     return f"{100 * s[key]:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
 
@@ -71,10 +73,11 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for a in algs:
         x = s[a]
+        nuisance = f"{_pct(x, 'nuisance_rate')} of {x['nuisance_n']}" if x["nuisance_n"] else "–"
         print(f"| {a} | {x['collisions']}/{x['n']} ({_pct(x, 'collision_rate')}) | "
               f"{_pct(x, 'margin_violation_rate')} | {x['min_separation_m']['p05']:.2f} | "
               f"{_pct(x, 'goal_reached_rate')} | {x['time_overhead_s']['median']:.2f} | "
-              f"{_pct(x, 'nuisance_rate')} of {x['nuisance_n']} |")
+              f"{nuisance} |")
     me = args.against
     if me not in algs:
         return
