@@ -814,9 +814,9 @@ class TubeSafeParams:
     def turn_accel(self) -> float:
         """The turn's acceleration, m/s^2: ``turn_accel_mps2``, or g tan(20 deg)
         of the default controller when None (see :meth:`resolved`)."""
-        if self.turn_accel_mps2 is not None:
+        if self.turn_accel_mps2 is not None:  # resolved: no copy on the decision path
             return self.turn_accel_mps2
-        return GRAVITY_MPS2 * math.tan(math.radians(ControllerParams().max_tilt_deg))
+        return self.resolved().turn_accel_mps2
 
     def resolved(self, control: ControllerParams | None = None) -> TubeSafeParams:
         """A copy with ``turn_accel_mps2`` filled in from ``control``'s tilt

@@ -441,14 +441,13 @@ def _turn_many(idx, X, Y, Z, turn, tobs, v_avg) -> np.ndarray:
 
 @njit(cache=True)
 def _ranked_first_pass(
-    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, start, turn, tobs
+    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, turn, tobs
 ):
     """The first candidate in ascending key order whose flight passes: (rank,
     candidate), or (-1, -1). Keys end in the candidate index (``key % N``), so
     the sorted key values give the order. Every candidate visited gets an
-    upper bound on its clearance in ``bound`` and its kind in ``state``. The
-    walk begins at rank ``start`` (0: the best-ranked candidate). With a turn
-    model (``tobs`` not empty, :func:`_turn_one`), a candidate must also pass
+    upper bound on its clearance in ``bound`` and its kind in ``state``. With a
+    turn model (``tobs`` not empty, :func:`_turn_one`), a candidate must also pass
     its turning flight; its clearance is then the smaller of the two (for one
     the turn rejects, an upper bound <= 0: the largest-clearance fallback
     ranks those by it).
@@ -462,7 +461,7 @@ def _ranked_first_pass(
     idx = np.empty(_BLOCK, dtype=np.int64)
     own = np.empty(_BLOCK)
     last = -1
-    for s0 in range(start, n, _BLOCK):
+    for s0 in range(0, n, _BLOCK):
         b = min(n, s0 + _BLOCK) - s0
         for m in range(b):
             idx[m] = sorted_keys[s0 + m] % n
@@ -714,7 +713,7 @@ def first_passing(
     args = checker._args()
     turn, tobs = checker._turn
     rank, i = _ranked_first_pass(
-        np.sort(keys), *args, checker._source, bound, state, 0, turn, tobs)
+        np.sort(keys), *args, checker._source, bound, state, turn, tobs)
     if rank >= 0:
         return SelectionResult(int(i), True, int(rank), float(bound[i]))
     if not find_best:
