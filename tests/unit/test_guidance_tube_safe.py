@@ -292,3 +292,25 @@ def test_the_compiled_walk_picks_the_first_candidate_passing_both_checks(seed):
         assert res.passed and res.index == order[int(np.argmax(both))]
     else:
         assert not res.passed
+
+
+def test_push_out_moves_near_candidates_onto_the_lookahead_sphere_only():
+    from tubeavoid.guidance.tube_safe import _push_out
+
+    r0 = np.array([1.0, -2.0, 0.5])
+    reach = 5.1
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(3, 200))
+    d /= np.linalg.norm(d, axis=0)
+    dist = rng.uniform(0.1, 12.0, 200)
+    cand = r0[:, None] + d * dist
+    cand[:, 0] = r0  # a candidate at the vehicle itself stays there
+    out = _push_out(cand, r0, reach)
+    rel = out - r0[:, None]
+    lp = np.linalg.norm(rel, axis=0)
+    near = dist < reach
+    near[0] = False
+    np.testing.assert_allclose(lp[near], reach, rtol=1e-12)
+    np.testing.assert_allclose(lp[1:][~near[1:]], dist[1:][~near[1:]], rtol=1e-12)
+    np.testing.assert_allclose(rel[:, 1:] / lp[1:], d[:, 1:], atol=1e-12)  # same direction
+    np.testing.assert_array_equal(out[:, 0], r0)

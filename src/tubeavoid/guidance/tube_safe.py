@@ -54,10 +54,12 @@ registry for this law (:mod:`tubeavoid.guidance.registry`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.guidance.prediction import (
     as_vector3,
@@ -158,6 +160,23 @@ def escape_direction(
     score = clear.min(axis=(1, 2))
     best = int(np.argmax(score))
     return u[best].copy(), float(score[best])
+
+
+@njit(cache=True)
+def _push_out(cand: np.ndarray, r0: np.ndarray, reach: float) -> np.ndarray:
+    """Candidates (3, N; NED, m) nearer than ``reach`` (m) to ``r0`` moved out
+    to that distance along their own direction from ``r0``; the others, and
+    one at ``r0`` itself, unchanged in value. A new (3, N) array, one pass."""
+    n = cand.shape[1]
+    out = np.empty((3, n))
+    for i in range(n):
+        d0, d1, d2 = cand[0, i] - r0[0], cand[1, i] - r0[1], cand[2, i] - r0[2]
+        lp = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        scale = max(1.0, reach / max(lp, 1e-9)) if lp > 1e-9 else 1.0
+        out[0, i] = r0[0] + d0 * scale
+        out[1, i] = r0[1] + d1 * scale
+        out[2, i] = r0[2] + d2 * scale
+    return out
 
 
 class TurnChecker(FlightChecker):
@@ -322,11 +341,7 @@ def tube_safe_aiming_point(
         # direction: the checked flight and the aiming point lie that far, so
         # the position loop keeps cruise speed instead of braking onto a point
         # a few metres ahead. Ranking keeps the tube's d_s.
-        rel = cand - r0[:, None]
-        lp = np.sqrt((rel * rel).sum(axis=0))
-        reach = speed * sp.min_lookahead_s
-        scale = np.where(lp > 1e-9, np.maximum(1.0, reach / np.maximum(lp, 1e-9)), 1.0)
-        cand = np.ascontiguousarray(r0[:, None] + rel * scale)
+        cand = _push_out(cand, r0, speed * sp.min_lookahead_s)
     quantum = D_S_QUANTUM_M
     if sp.ranking == "path":
         # The length of the flight through the aiming point, |c - r0| + |g - c|.
