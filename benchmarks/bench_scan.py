@@ -4,7 +4,9 @@ Run: ``python benchmarks/bench_scan.py [--repeat 5] [--save F | --load F] [--no-
 
 1. Record. The packaged Sim I and Sim II scenarios are flown once each with
    ``tube`` and ``tube-safe``, and Sim II once flown straight (``none``: the
-   vehicle meets the obstacle, up to ~45k returns at contact). Every call of
+   vehicle meets the obstacle, up to ~45k returns at contact). With ground
+   returns (issue 17), ``tube-safe`` flies Sim II over a flat ground 5 m below
+   and the first urban campaign encounter (``FLIGHTS``). Every call of
    :meth:`tubeavoid.avoider.Avoider.step` is captured with its arguments (the
    scan's points, the vehicle state, the goal, the sensor origin and scan
    time) and the setpoint the simulator flew. ``--save F`` writes the
@@ -19,9 +21,13 @@ Run: ``python benchmarks/bench_scan.py [--repeat 5] [--save F | --load F] [--no-
 3. Time. Each step is timed (wall clock, ``perf_counter``), and so are its
    stages, by wrapping the functions the pipeline calls:
 
+   * ``ground``: :func:`~tubeavoid.perception.ground.segment_ground` of the
+     scan (its RANSAC runs on every scan, with or without a ground);
    * ``cluster``: :func:`~tubeavoid.perception.cluster_points` of the scan;
    * ``fits``: the bounding-sphere fits (perception's and the tracker's
      refits of split clouds);
+   * ``split``: the cut of static structure (poles, walls, resting
+     spheres) into parts of bounded radius and their spheres;
    * ``assoc``: :func:`~tubeavoid.tracking.association.associate` (including
      its re-clustering of leftover points);
    * ``guide``: the guidance law;
@@ -46,6 +52,7 @@ replay; p99 <= 3 ms on the closed-loop flights, for ``tube`` and ``tube-safe``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import pickle
 import sys
@@ -58,8 +65,11 @@ import tubeavoid.perception.pipeline as pipeline_mod
 import tubeavoid.sim.loop as loop_mod
 import tubeavoid.tracking.manager as manager_mod
 from tubeavoid.avoider import Avoider
-from tubeavoid.scenario import load_scenario
+from tubeavoid.campaign.config import GeneratorConfig
+from tubeavoid.campaign.generator import generate_encounters
+from tubeavoid.scenario import Scenario, load_scenario
 from tubeavoid.sim import simulate
+from tubeavoid.world import GroundPlane
 
 FLIGHTS = (
     ("sim1", "tube"),
@@ -67,13 +77,31 @@ FLIGHTS = (
     ("sim2", "tube"),
     ("sim2", "tube-safe"),
     ("sim2", "none"),
+    ("sim2-ground", "tube-safe"),
+    ("urban-0", "tube-safe"),
 )
-STAGES = ("cluster", "fits", "assoc", "guide")
+"""Recordings: the packaged scenarios, Sim II over a flat ground 5 m below the
+start (``sim2-ground``, issue 17: ground returns in every scan) and encounter 0
+of the urban campaign class (seed 2026: ground 3.4 m below, two poles, a wall
+and a building, one moving sphere)."""
+STAGES = ("ground", "cluster", "fits", "split", "assoc", "guide")
 GOAL_STRAIGHT_MAX_MS = 10.0
 GOAL_CLOSED_P99_MS = 3.0
 
 
 # --- recording -----------------------------------------------------------------
+
+
+def _scenario(name: str) -> Scenario:
+    """A recording's scenario (``FLIGHTS``)."""
+    if name == "sim2-ground":
+        base = load_scenario("sim2")
+        ground = GroundPlane(float(base.uav_position[2]) + 5.0)
+        return dataclasses.replace(base, name=name, statics=(ground,))
+    if name == "urban-0":
+        cfg = GeneratorConfig(classes=("urban",))
+        return generate_encounters(1, 2026, cfg)[0].scenario()
+    return load_scenario(name)
 
 
 def record(name: str, algorithm: str) -> dict:
@@ -99,7 +127,7 @@ def record(name: str, algorithm: str) -> dict:
             ))  # fmt: skip
             return out
 
-    scen = load_scenario(name)
+    scen = _scenario(name)
     saved = loop_mod.Avoider
     loop_mod.Avoider = Recorder
     try:
@@ -136,6 +164,9 @@ class _Stages:
         setattr(module, attr, timed)
 
     def __enter__(self) -> _Stages:
+        self._wrap(pipeline_mod, "segment_ground", "ground")
+        self._wrap(pipeline_mod, "_split_structure", "split")
+        self._wrap(pipeline_mod, "_part_sphere", "split")
         self._wrap(pipeline_mod, "cluster_points", "cluster")
         self._wrap(pipeline_mod, "_grouped_spheres", "fits")
         self._wrap(manager_mod, "associate", "assoc")

@@ -206,3 +206,41 @@ def test_params_validation():
         segment_ground(np.zeros((100, 2)))
     with pytest.raises(ValueError):
         segment_ground(np.zeros((100, 3)), sensor_origin=[0.0, 1.0])
+
+
+def test_compiled_passes_equal_their_numpy_formulas_bit_for_bit():
+    from tubeavoid.perception.ground import _band_points, _best_hypothesis, _ground_mask
+
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-10.0, 10.0, (3000, 3))
+    n = np.array([0.02, -0.01, -1.0])
+    n /= np.linalg.norm(n)
+    d, h_max, res = 4.0, 0.08, 0.08
+    # Half the points on the tilted ground about 4 m below, 0.03 m noise.
+    p[:1500, 2] = (d + n[0] * p[:1500, 0] + n[1] * p[:1500, 1]) / -n[2]
+    p[:1500, 2] += rng.normal(0.0, 0.03, 1500)
+    o = np.array([0.5, 0.2, -0.3])
+    h = p[:, 0] * n[0]
+    h += p[:, 1] * n[1]
+    h += p[:, 2] * n[2]
+    h += d
+    h_o = float(o @ n + d)
+    want = h <= h_max
+    cand = np.flatnonzero(want & (h > 0.0))
+    q = p[cand] - o
+    rho = np.sqrt(np.einsum("ij,ij->i", q, q))
+    want[cand] = rho * h[cand] <= res * (h_o - h[cand])
+    mask, inl, below = _ground_mask(p, n, d, h_max, o, h_o, res)
+    np.testing.assert_array_equal(mask, want)
+    assert inl == np.count_nonzero(np.abs(h) <= h_max) and inl >= 1000
+    assert below == np.count_nonzero(h < -h_max)
+    mask0, _, _ = _ground_mask(p, n, d, h_max, np.zeros(0), 0.0, res)
+    np.testing.assert_array_equal(mask0, h <= h_max)
+    cols = _band_points(np.ascontiguousarray(p.T), n, d, 0.25)
+    np.testing.assert_array_equal(cols, p[np.abs(h) <= 0.25].T)
+    normals = np.vstack([n, [0.0, 0.0, -1.0], [0.1, 0.0, -0.995]])
+    offsets = np.array([d, 2.0, 4.0])
+    hk = p @ normals.T + offsets
+    score = np.count_nonzero(np.abs(hk) <= 0.25, axis=0)
+    score = score - 4.0 * np.count_nonzero(hk < -0.25, axis=0)
+    assert _best_hypothesis(p, normals, offsets, 0.25, 4.0) == int(np.argmax(score)) == 0

@@ -24,6 +24,11 @@ The remaining points go to clustering; the plane is the floor for guidance.
    ``max_below_fraction`` of that number lie farther than ``max_height_m`` below
    it, and the sensor (when given) is above it. Otherwise: no ground.
 
+The passes over the points (the scores of step 2, the bands of step 3, the
+mask of step 4) are compiled (numba, cached), one loop each; the subsamples,
+the histogram and the plane fits stay numpy calls, so the result is bit for
+bit that of the numpy formulation.
+
 Randomness comes from a ``numpy.random.Generator`` seeded with
 ``params.seed`` at every call (or the one passed in): the same points give
 the same result, and no global random state is touched.
@@ -35,6 +40,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.params import GroundSegmentationParams
 
@@ -42,6 +48,7 @@ __all__ = ["GroundSegmentation", "segment_ground"]
 
 # Weight of the points below a hypothesis in its score (step 2).
 _BELOW_WEIGHT = 4.0
+_NO_SENSOR = np.zeros(0)
 
 
 @dataclass(frozen=True)
@@ -115,14 +122,81 @@ def _no_ground(n: int) -> GroundSegmentation:
     return GroundSegmentation(np.zeros(n, dtype=bool), None, None, 0)
 
 
-def _heights(p: np.ndarray, n: np.ndarray, d: float) -> np.ndarray:
-    """``p . n + d`` by columns: one pass each, no threaded BLAS call (a
-    matrix-vector product waits for a busy core on a loaded machine)."""
-    h = p[:, 0] * n[0]
-    h += p[:, 1] * n[1]
-    h += p[:, 2] * n[2]
-    h += d
-    return h
+@njit(cache=True)
+def _best_hypothesis(s: np.ndarray, normals: np.ndarray, offsets: np.ndarray, band: float,
+                     weight: float) -> int:  # fmt: skip
+    """Step 2: index of the plane ``n_k . p + d_k`` (rows of ``normals``,
+    ``offsets``) of largest score over the points ``s`` (M, 3): points within
+    ``band`` minus ``weight`` times those farther below; the first on ties."""
+    best, arg = -np.inf, 0
+    for k in range(normals.shape[0]):
+        n0, n1, n2, d = normals[k, 0], normals[k, 1], normals[k, 2], offsets[k]
+        inl, below = 0, 0
+        for i in range(s.shape[0]):
+            h = s[i, 0] * n0
+            h += s[i, 1] * n1
+            h += s[i, 2] * n2
+            h += d
+            if abs(h) <= band:
+                inl += 1
+            elif h < -band:
+                below += 1
+        score = inl - weight * below
+        if score > best:
+            best, arg = score, k
+    return arg
+
+
+@njit(cache=True)
+def _band_points(r_t: np.ndarray, n: np.ndarray, d: float, width: float) -> np.ndarray:
+    """Columns of ``r_t`` (rows x, y, z; NED, m) within ``width`` of the plane
+    ``n . p + d = 0``, gathered in order, (3, K)."""
+    m = r_t.shape[1]
+    keep = np.empty(m, dtype=np.int64)
+    k = 0
+    for i in range(m):
+        h = r_t[0, i] * n[0]
+        h += r_t[1, i] * n[1]
+        h += r_t[2, i] * n[2]
+        h += d
+        if abs(h) <= width:
+            keep[k] = i
+            k += 1
+    out = np.empty((3, k))
+    for j in range(k):
+        i = keep[j]
+        out[0, j], out[1, j], out[2, j] = r_t[0, i], r_t[1, i], r_t[2, i]
+    return out
+
+
+@njit(cache=True)
+def _ground_mask(p: np.ndarray, n: np.ndarray, d: float, h_max: float, o: np.ndarray,
+                 h_o: float, max_residual: float) -> tuple[np.ndarray, int, int]:  # fmt: skip
+    """Step 4 in one pass over the points ``p`` (N, 3; NED, m): the ground mask
+    (height <= ``h_max``; with a sensor ``o`` of height ``h_o``, a point above
+    the plane also at most ``max_residual`` before it along its ray), the
+    inlier count (|height| <= ``h_max``) and the count farther below."""
+    mask = np.empty(p.shape[0], dtype=np.bool_)
+    inliers, below = 0, 0
+    ray = o.shape[0] == 3
+    for i in range(p.shape[0]):
+        h = p[i, 0] * n[0]
+        h += p[i, 1] * n[1]
+        h += p[i, 2] * n[2]
+        h += d
+        if abs(h) <= h_max:
+            inliers += 1
+        elif h < -h_max:
+            below += 1
+        g = h <= h_max
+        if g and ray and h > 0.0:
+            # Along the ray from the sensor, a point of height h > 0 lies
+            # rho h / (h_o - h) before the plane (rho: its range).
+            q0, q1, q2 = p[i, 0] - o[0], p[i, 1] - o[1], p[i, 2] - o[2]
+            rho = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+            g = rho * h <= max_residual * (h_o - h)
+        mask[i] = g
+    return mask, inliers, below
 
 
 def _tls_plane(cols: np.ndarray) -> tuple[np.ndarray, float]:
@@ -208,13 +282,7 @@ def segment_ground(
     offsets = np.concatenate([offsets, seeds_z])  # height = -z + z_seed
 
     # 2. Scores: support minus a penalty for the points below.
-    h = s[:, 0:1] * normals[:, 0]
-    h += s[:, 1:2] * normals[:, 1]
-    h += s[:, 2:3] * normals[:, 2]
-    h += offsets
-    inl = np.count_nonzero(np.abs(h) <= band, axis=0)
-    below = np.count_nonzero(h < -band, axis=0)
-    best = int(np.argmax(inl - _BELOW_WEIGHT * below))
+    best = _best_hypothesis(np.ascontiguousarray(s), normals, offsets, band, _BELOW_WEIGHT)
     nrm, off = normals[best], float(offsets[best])
 
     # 3. Refinement by total least squares.
@@ -222,36 +290,25 @@ def segment_ground(
     r_t = np.ascontiguousarray(r.T)  # rows x, y, z: contiguous gathers
     for k in range(params.refine_iterations + 1):
         width = band if k < params.refine_iterations else h_max
-        h_r = r_t[0] * nrm[0]
-        h_r += r_t[1] * nrm[1]
-        h_r += r_t[2] * nrm[2]
-        h_r += off
-        sel = np.flatnonzero(np.abs(h_r) <= width)
-        if sel.size < 3:
+        cols = _band_points(r_t, np.ascontiguousarray(nrm), off, width)
+        if cols.shape[1] < 3:
             return _no_ground(n)
-        nrm, off = _tls_plane(r_t.take(sel, axis=1))
+        nrm, off = _tls_plane(cols)
 
     # 4. Acceptance, then the ground points.
     if -nrm[2] < cos_tilt:
         return _no_ground(n)
+    h_o = 0.0
     if o is not None:
         h_o = float(o @ nrm + off)  # sensor height above the plane, m
         if not h_o > h_max:
             return _no_ground(n)
-    height = _heights(p, nrm, off)
-    inliers = int(np.count_nonzero(np.abs(height) <= h_max))
-    n_below = int(np.count_nonzero(height < -h_max))
+    mask, inliers, n_below = _ground_mask(
+        np.ascontiguousarray(p), np.ascontiguousarray(nrm), off, h_max,
+        _NO_SENSOR if o is None else o, h_o, float(params.max_range_residual_m),
+    )
     if inliers < params.min_points or n_below > params.max_below_fraction * inliers:
         return _no_ground(n)
-    mask = height <= h_max
-    if o is not None:
-        # Along the ray from the sensor, a point of height h > 0 lies
-        # rho h / (h_o - h) before the plane (rho: its range).
-        cand = np.flatnonzero(mask & (height > 0.0))
-        hc = height.take(cand)
-        q = p.take(cand, axis=0) - o
-        rho = np.sqrt(np.einsum("ij,ij->i", q, q))
-        mask[cand] = rho * hc <= params.max_range_residual_m * (h_o - hc)
     nrm = nrm.copy()
     nrm.flags.writeable = False
     return GroundSegmentation(mask, nrm, off, inliers)
