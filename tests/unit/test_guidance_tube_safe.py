@@ -290,6 +290,11 @@ def test_the_compiled_walk_picks_the_first_candidate_passing_both_checks(seed):
     assert np.any(straight_only & ~both)  # the turn rejects some straight survivors
     if both.any():
         assert res.passed and res.index == order[int(np.argmax(both))]
+        # The walk without the turn probe (kept for the largest-clearance
+        # fallback) chooses the same candidate with the same clearance.
+        full = first_passing(keys, chk, find_best=True)
+        assert full.index == res.index and full.clearance == res.clearance
+        assert full.n_rejected == res.n_rejected
     else:
         assert not res.passed
 

@@ -69,6 +69,12 @@ _NEWTON_STEPS = 1
 _BLOCK = 256
 """Candidates whose own-obstacle screens are computed together (vectorised)."""
 
+_TURN_PROBE_STRIDE = 4
+"""The selection's walk visits every 4th sample of a candidate's turning flight
+(0.2 s at the 0.05 s step) before the rest: a flight that enters an r_s is
+then usually rejected after a quarter of the samples. Verdicts, and the
+clearance of the chosen candidate, do not depend on it."""
+
 
 def unit_rows(x: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """Row-normalise ``x`` (..., 3); rows with norm <= eps are left as zeros.
@@ -376,6 +382,32 @@ def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last):
 
 
 @njit(cache=True)
+def _visit_turn_first(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, turn, tobs,
+                      stride):  # fmt: skip
+    """:func:`_visit` with the turning flight (:func:`_turn_one`, probed with
+    ``stride``) checked between the screen and the exact straight check:
+    (passes, obstacle to screen first next time). The same verdict as the
+    straight check then the turn; the bound of a rejection may differ (it is
+    still an upper bound <= 0)."""
+    own = source[i] if source.size else -1
+    ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, True)
+    bound[i] = ub
+    state[i] = _SCREENED if complete else _PARTIAL
+    if ub <= 0.0:
+        return False, (arg if arg != own else last)
+    c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True, stride)
+    bound[i] = min(ub, c)
+    if c <= 0.0:
+        return False, last
+    cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, True)
+    bound[i] = min(bound[i], cx)
+    if complete:
+        state[i] = _EXACT
+        return cx > 0.0, last
+    return False, last
+
+
+@njit(cache=True)
 def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
     """:func:`_screen_one` of each candidate ``idx[m]`` against its own obstacle
     (``source``; obstacle 0 if there is no source), into ``out[m]``: one loop
@@ -387,7 +419,7 @@ def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
 
 
 @njit(cache=True)
-def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False):
+def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1):
     """Least clearance (m) of the turning flight to candidate ``(px, py, pz)``.
 
     ``turn`` = (r_now x, y, z, v_now x, y, z, accel, delay, step); ``tobs``
@@ -396,7 +428,11 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False):
     ``w = v_avg * unit(p - r_now)`` and holds it; sampled every ``step`` up to
     the straight time plus ``delay`` plus half the turn (see
     :class:`tubeavoid.guidance.tube_safe.TurnChecker`). With ``stop`` it
-    returns at the first sample <= 0 (then an upper bound, <= 0)."""
+    returns at the first sample <= 0 (then an upper bound, <= 0); with
+    ``stride`` > 1 as well, every ``stride``-th sample is visited first, so a
+    flight that dips into an r_s for longer than ``stride`` samples is
+    rejected after a fraction of them. Without a rejection the value is the
+    minimum over all samples, whatever the order."""
     rx, ry, rz, vx, vy, vz = turn[0], turn[1], turn[2], turn[3], turn[4], turn[5]
     accel, delay, step = turn[6], turn[7], turn[8]
     dx, dy, dz = px - rx, py - ry, pz - rz
@@ -407,26 +443,41 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False):
     horizon = lp / v_avg + delay + 0.5 * T
     n_k = int(math.ceil(horizon / step))
     best = np.inf
-    for q in range(1, n_k + 1):
-        t = q * step
-        if t > horizon:
-            break
-        tt = max(t - delay, 0.0)
-        ramp = tt * tt / (2.0 * max(T, 1e-12)) if tt <= T else tt - 0.5 * T
-        x = rx + vx * t + ramp * ex
-        y = ry + vy * t + ramp * ey
-        z = rz + vz * t + ramp * ez
-        h = 0.5 * t * t
-        for j in range(tobs.shape[0]):
-            cx = tobs[j, 0] + tobs[j, 3] * t + tobs[j, 6] * h
-            cy = tobs[j, 1] + tobs[j, 4] * t + tobs[j, 7] * h
-            cz = tobs[j, 2] + tobs[j, 5] * t + tobs[j, 8] * h
-            gx, gy, gz = x - cx, y - cy, z - cz
-            c = math.sqrt(gx * gx + gy * gy + gz * gz) - tobs[j, 9]
+    coarse = stride if stop and stride > 1 else 0
+    for phase in range(2 if coarse else 1):
+        q0, dq = (coarse, coarse) if phase == 0 and coarse else (1, 1)
+        for q in range(q0, n_k + 1, dq):
+            if phase == 1 and q % coarse == 0:
+                continue  # visited in the coarse pass
+            t = q * step
+            if t > horizon:
+                break
+            c = _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs)
             if c < best:
                 best = c
-        if stop and best <= 0.0:
-            return best
+            if stop and best <= 0.0:
+                return best
+    return best
+
+
+@njit(cache=True, inline="always")
+def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs):
+    """Least clearance (m) over the obstacles at time ``t`` (s) of the turn."""
+    tt = max(t - delay, 0.0)
+    ramp = tt * tt / (2.0 * max(T, 1e-12)) if tt <= T else tt - 0.5 * T
+    x = rx + vx * t + ramp * ex
+    y = ry + vy * t + ramp * ey
+    z = rz + vz * t + ramp * ez
+    h = 0.5 * t * t
+    best = np.inf
+    for j in range(tobs.shape[0]):
+        cx = tobs[j, 0] + tobs[j, 3] * t + tobs[j, 6] * h
+        cy = tobs[j, 1] + tobs[j, 4] * t + tobs[j, 7] * h
+        cz = tobs[j, 2] + tobs[j, 5] * t + tobs[j, 8] * h
+        gx, gy, gz = x - cx, y - cy, z - cz
+        c = math.sqrt(gx * gx + gy * gy + gz * gz) - tobs[j, 9]
+        if c < best:
+            best = c
     return best
 
 
@@ -441,7 +492,7 @@ def _turn_many(idx, X, Y, Z, turn, tobs, v_avg) -> np.ndarray:
 
 @njit(cache=True)
 def _ranked_first_pass(
-    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, turn, tobs
+    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, turn, tobs, stride
 ):
     """The first candidate in ascending key order whose flight passes: (rank,
     candidate), or (-1, -1). Keys end in the candidate index (``key % N``), so
@@ -473,11 +524,18 @@ def _ranked_first_pass(
                 bound[i] = own[m]
                 state[i] = _SCREENED
                 continue
-            ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last)
-            if ok and tobs.shape[0] > 0:
-                c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True)
-                bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
-                ok = c > 0.0
+            if stride > 1 and tobs.shape[0] > 0:
+                # Turn before the exact straight check: most screen survivors
+                # pass the latter in full (every sample) but the turn rejects
+                # them at an early sample. The verdict is the same either way.
+                ok, last = _visit_turn_first(i, X, Y, Z, r, obs, v_avg, step, source, bound,
+                                             state, last, turn, tobs, stride)  # fmt: skip
+            else:
+                ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last)
+                if ok and tobs.shape[0] > 0:
+                    c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True, stride)
+                    bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
+                    ok = c > 0.0
             if ok:
                 return s0 + m, i
     return -1, -1
@@ -712,8 +770,11 @@ def first_passing(
     state = np.full(n, _PARTIAL, dtype=np.int8)
     args = checker._args()
     turn, tobs = checker._turn
+    # The turn of a candidate is probed coarsely first (a faster rejection)
+    # unless the largest-clearance fallback may rank rejections by their bounds.
+    stride = 1 if find_best else _TURN_PROBE_STRIDE
     rank, i = _ranked_first_pass(
-        np.sort(keys), *args, checker._source, bound, state, turn, tobs)
+        np.sort(keys), *args, checker._source, bound, state, turn, tobs, stride)
     if rank >= 0:
         return SelectionResult(int(i), True, int(rank), float(bound[i]))
     if not find_best:
