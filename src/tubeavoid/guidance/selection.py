@@ -395,7 +395,7 @@ def _visit_turn_first(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, las
     state[i] = _SCREENED if complete else _PARTIAL
     if ub <= 0.0:
         return False, (arg if arg != own else last)
-    c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True, stride)
+    c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True, stride, own)
     bound[i] = min(ub, c)
     if c <= 0.0:
         return False, last
@@ -419,7 +419,7 @@ def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
 
 
 @njit(cache=True)
-def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1):
+def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1, own=-1):
     """Least clearance (m) of the turning flight to candidate ``(px, py, pz)``.
 
     ``turn`` = (r_now x, y, z, v_now x, y, z, accel, delay, step); ``tobs``
@@ -429,10 +429,12 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1):
     the straight time plus ``delay`` plus half the turn (see
     :class:`tubeavoid.guidance.tube_safe.TurnChecker`). With ``stop`` it
     returns at the first sample <= 0 (then an upper bound, <= 0); with
-    ``stride`` > 1 as well, every ``stride``-th sample is visited first, so a
-    flight that dips into an r_s for longer than ``stride`` samples is
-    rejected after a fraction of them. Without a rejection the value is the
-    minimum over all samples, whatever the order."""
+    ``stride`` > 1 as well, every ``stride``-th sample is visited first,
+    against obstacle ``own`` alone if it is >= 0 (the candidate's own
+    obstacle, which rejects most), so a flight that dips into an r_s for
+    longer than ``stride`` samples is rejected after a fraction of the work.
+    Without a rejection the value is the minimum over all samples and
+    obstacles, whatever the order."""
     rx, ry, rz, vx, vy, vz = turn[0], turn[1], turn[2], turn[3], turn[4], turn[5]
     accel, delay, step = turn[6], turn[7], turn[8]
     dx, dy, dz = px - rx, py - ry, pz - rz
@@ -442,27 +444,39 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1):
     T = math.sqrt(ex * ex + ey * ey + ez * ez) / accel
     horizon = lp / v_avg + delay + 0.5 * T
     n_k = int(math.ceil(horizon / step))
+    n_obs = tobs.shape[0]
     best = np.inf
     coarse = stride if stop and stride > 1 else 0
-    for phase in range(2 if coarse else 1):
-        q0, dq = (coarse, coarse) if phase == 0 and coarse else (1, 1)
-        for q in range(q0, n_k + 1, dq):
-            if phase == 1 and q % coarse == 0:
-                continue  # visited in the coarse pass
+    if coarse:
+        j0, j1 = (own, own + 1) if own >= 0 else (0, n_obs)
+        for q in range(coarse, n_k + 1, coarse):
             t = q * step
             if t > horizon:
                 break
-            c = _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs)
+            c = _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, j0, j1)
             if c < best:
                 best = c
-            if stop and best <= 0.0:
+            if best <= 0.0:
                 return best
+    # Samples the coarse pass saw against every obstacle are not visited again.
+    skip = coarse if coarse and own < 0 else 0
+    for q in range(1, n_k + 1):
+        if skip and q % skip == 0:
+            continue
+        t = q * step
+        if t > horizon:
+            break
+        c = _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, 0, n_obs)
+        if c < best:
+            best = c
+        if stop and best <= 0.0:
+            return best
     return best
 
 
 @njit(cache=True, inline="always")
-def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs):
-    """Least clearance (m) over the obstacles at time ``t`` (s) of the turn."""
+def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, j0, j1):
+    """Least clearance (m) over obstacles ``j0 .. j1 - 1`` at time ``t`` (s) of the turn."""
     tt = max(t - delay, 0.0)
     ramp = tt * tt / (2.0 * max(T, 1e-12)) if tt <= T else tt - 0.5 * T
     x = rx + vx * t + ramp * ex
@@ -470,7 +484,7 @@ def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs):
     z = rz + vz * t + ramp * ez
     h = 0.5 * t * t
     best = np.inf
-    for j in range(tobs.shape[0]):
+    for j in range(j0, j1):
         cx = tobs[j, 0] + tobs[j, 3] * t + tobs[j, 6] * h
         cy = tobs[j, 1] + tobs[j, 4] * t + tobs[j, 7] * h
         cz = tobs[j, 2] + tobs[j, 5] * t + tobs[j, 8] * h
