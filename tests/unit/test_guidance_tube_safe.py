@@ -268,7 +268,7 @@ def test_escape_with_the_turn_model_picks_an_exit_the_vehicle_can_fly():
     assert c_on > c_off + 0.5
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(6))
 def test_the_compiled_walk_picks_the_first_candidate_passing_both_checks(seed):
     """first_passing with a TurnChecker: the lowest-ranked candidate whose
     straight check and turning flight both pass (brute force over all)."""
@@ -280,7 +280,9 @@ def test_the_compiled_walk_picks_the_first_candidate_passing_both_checks(seed):
                 radius=rng.uniform(1.5, 3.5)) for _ in range(3)]
     cand = np.ascontiguousarray(rng.uniform([-2, -12, -8], [18, 12, 8], (2000, 3)).T)
     P, V, A, R = _arrays(obs)
-    chk = TurnChecker(r, cand, P, V, A, R, SPEED, 0.05, None,
+    # With owners, the walk's coarse turn probe tests the owner alone first.
+    source = rng.integers(0, 3, cand.shape[1]) if seed % 2 else None
+    chk = TurnChecker(r, cand, P, V, A, R, SPEED, 0.05, source,
                       r_now=r, v_now=v, P_now=P, V_now=V, accel=3.57, delay=0.1)
     keys = ranking_keys(np.linalg.norm(cand.T - GOAL, axis=1), 1e-6)
     res = first_passing(keys, chk, find_best=False)
