@@ -350,10 +350,11 @@ def _evaluate(idx, X, Y, Z, r, obs, v_avg, step, source, exact: bool) -> np.ndar
     for m in range(idx.size):
         i = idx[m]
         if exact:
-            out[m] = _exact(i, X, Y, Z, r, obs, v_avg, step, -1, False)[0]
+            out[m] = _exact(i, X, Y, Z, r, obs, v_avg, step, np.int64(-1), np.bool_(False))[0]
         else:
-            own = source[i] if source.size else -1
-            out[m] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, -1, False)[0]
+            own = source[i] if source.size else np.int64(-1)
+            out[m] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, np.int64(-1),
+                             np.bool_(False))[0]  # fmt: skip
     return out
 
 
@@ -363,48 +364,41 @@ rejection, the full screen (possibly tightened by a stopped exact check), exact.
 
 
 @njit(cache=True)
-def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last):
-    """Check candidate ``i`` (screen, then the exact check if it survives):
-    (passes, obstacle to screen first next time). Its upper bound on the
-    clearance goes to ``bound[i]``, the bound's kind to ``state[i]``."""
-    own = source[i] if source.size else -1
-    ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, True)
+def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, turn, tobs, stride):
+    """Check candidate ``i``: (passes, obstacle to screen first next time).
+
+    The screen, then the exact straight check if it survives, then (with a
+    turn model, ``tobs`` not empty) its turning flight (:func:`_turn_one`).
+    With ``stride`` > 1 the turn comes before the exact straight check and is
+    probed coarsely: most screen survivors pass the straight check in full
+    (every sample) but the turn rejects them at an early sample. The verdict
+    is the same in either order; only a rejection's bound may differ (an
+    upper bound <= 0 either way). Its upper bound on the clearance goes to
+    ``bound[i]``, the bound's kind to ``state[i]``."""
+    own = source[i] if source.size else np.int64(-1)
+    ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, np.bool_(True))
     bound[i] = ub
     state[i] = _SCREENED if complete else _PARTIAL
     if ub <= 0.0:
         return False, (arg if arg != own else last)
-    c, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, True)
-    bound[i] = min(ub, c)
-    if complete:
-        state[i] = _EXACT
-        return c > 0.0, last
-    return False, last
-
-
-@njit(cache=True)
-def _visit_turn_first(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, turn, tobs,
-                      stride):  # fmt: skip
-    """:func:`_visit` with the turning flight (:func:`_turn_one`, probed with
-    ``stride``) checked between the screen and the exact straight check:
-    (passes, obstacle to screen first next time). The same verdict as the
-    straight check then the turn; the bound of a rejection may differ (it is
-    still an upper bound <= 0)."""
-    own = source[i] if source.size else -1
-    ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, True)
-    bound[i] = ub
-    state[i] = _SCREENED if complete else _PARTIAL
-    if ub <= 0.0:
-        return False, (arg if arg != own else last)
-    c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True, stride, own)
-    bound[i] = min(ub, c)
-    if c <= 0.0:
-        return False, last
-    cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, True)
+    turn_first = stride > 1 and tobs.shape[0] > 0
+    if turn_first:
+        c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), stride, own)
+        bound[i] = min(ub, c)
+        if c <= 0.0:
+            return False, last
+    cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, np.bool_(True))
     bound[i] = min(bound[i], cx)
-    if complete:
-        state[i] = _EXACT
-        return cx > 0.0, last
-    return False, last
+    if not complete:
+        return False, last
+    state[i] = _EXACT
+    if not cx > 0.0:
+        return False, last
+    if tobs.shape[0] > 0 and not turn_first:
+        c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), stride, own)
+        bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
+        return c > 0.0, last
+    return True, last
 
 
 @njit(cache=True)
@@ -474,7 +468,7 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1, own=-1):
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, j0, j1):
     """Least clearance (m) over obstacles ``j0 .. j1 - 1`` at time ``t`` (s) of the turn."""
     tt = max(t - delay, 0.0)
@@ -500,7 +494,8 @@ def _turn_many(idx, X, Y, Z, turn, tobs, v_avg) -> np.ndarray:
     out = np.empty(idx.size)
     for m in range(idx.size):
         i = idx[m]
-        out[m] = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg)
+        out[m] = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(False), np.int64(1),
+                           np.int64(-1))  # fmt: skip
     return out
 
 
@@ -525,7 +520,7 @@ def _ranked_first_pass(
     own_first = source.size > 0 or obs.shape[0] == 1
     idx = np.empty(_BLOCK, dtype=np.int64)
     own = np.empty(_BLOCK)
-    last = -1
+    last = np.int64(-1)  # not a literal: one compiled _visit
     for s0 in range(0, n, _BLOCK):
         b = min(n, s0 + _BLOCK) - s0
         for m in range(b):
@@ -538,18 +533,8 @@ def _ranked_first_pass(
                 bound[i] = own[m]
                 state[i] = _SCREENED
                 continue
-            if stride > 1 and tobs.shape[0] > 0:
-                # Turn before the exact straight check: most screen survivors
-                # pass the latter in full (every sample) but the turn rejects
-                # them at an early sample. The verdict is the same either way.
-                ok, last = _visit_turn_first(i, X, Y, Z, r, obs, v_avg, step, source, bound,
-                                             state, last, turn, tobs, stride)  # fmt: skip
-            else:
-                ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last)
-                if ok and tobs.shape[0] > 0:
-                    c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, True, stride)
-                    bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
-                    ok = c > 0.0
+            ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last,
+                              turn, tobs, stride)  # fmt: skip
             if ok:
                 return s0 + m, i
     return -1, -1
@@ -560,8 +545,9 @@ def _complete_bounds(X, Y, Z, r, obs, v_avg, step, source, bound, state) -> None
     """Full screens of the candidates whose screen stopped early."""
     for i in range(bound.size):
         if state[i] == _PARTIAL:
-            own = source[i] if source.size else -1
-            bound[i] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, -1, False)[0]
+            own = source[i] if source.size else np.int64(-1)
+            bound[i] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, np.int64(-1),
+                               np.bool_(False))[0]  # fmt: skip
             state[i] = _SCREENED
 
 
@@ -576,7 +562,7 @@ def _best_clearance(order, keys, X, Y, Z, r, obs, v_avg, step, bound, state, tie
         if bound[i] < top - tie:
             break
         if state[i] != _EXACT:
-            bound[i] = _exact(i, X, Y, Z, r, obs, v_avg, step, -1, False)[0]
+            bound[i] = _exact(i, X, Y, Z, r, obs, v_avg, step, np.int64(-1), np.bool_(False))[0]
             state[i] = _EXACT
         top = max(top, bound[i])
         n_seen = m + 1

@@ -239,7 +239,9 @@ def _cell_key(ci: int, cj: int, ck: int, s0: int, s1: int) -> int:
 def _compress_axis(idx: np.ndarray) -> int:
     """Replace cell indices by ranks with gaps capped at 3, in place; returns the
     largest new index. Differences below 3 are kept, larger ones stay >= 3."""
-    o = np.argsort(idx, kind="mergesort")
+    # The radix sort already compiled for the cell keys (numba's own argsort
+    # would add seconds of first-run compilation for a rare path).
+    o, _ = _radix_order(idx, idx.max() + 1)
     prev = idx[o[0]]
     cur = 0
     for t in range(o.size):
