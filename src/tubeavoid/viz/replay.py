@@ -76,6 +76,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -87,6 +88,7 @@ from tubeavoid.sim.events import Event, extract_events
 from tubeavoid.sim.result import RunResult
 from tubeavoid.viz.animation import frame_ticks
 from tubeavoid.viz.style import OBSTACLE_COLORS, RUN_COLORS
+from tubeavoid.world.static import Box, Cylinder, GroundPlane, StaticPrimitive
 
 __all__ = [
     "FRAME_RATE_HZ",
@@ -102,7 +104,13 @@ __all__ = [
     "shown_obstacles",
     "unit_sphere",
     "scenario_lidar",
+    "scenario_statics",
     "regenerate_scans",
+    "split_scan_points",
+    "cylinder_mesh",
+    "box_mesh",
+    "ground_polygon",
+    "CYLINDER_SIDES",
     "decimate_points",
     "decimate_candidates",
     "decision_candidates",
@@ -319,10 +327,56 @@ def decimate_candidates(
     return decimate_points(points[kept], max_candidates - len(pruned)), pruned
 
 
+def scenario_statics(result: RunResult) -> tuple[StaticPrimitive, ...] | None:
+    """The static world of the run's scenario (ground, cylinders, boxes), when found.
+
+    A run does not store its statics (:class:`RunResult` logs only
+    ``static_separation``, the vehicle's distance to them at every tick), so
+    they are loaded, as :func:`scenario_lidar` loads the sensor, from
+    ``result.meta["source"]`` (``packaged:NAME`` or a TOML path), and kept
+    only when they reproduce the logged ``static_separation`` at every tick
+    (within 1e-9 m).
+
+    Returns
+    -------
+    tuple or None
+        ``()`` for a run without statics; the statics in scenario order (as
+        ``Scenario.statics``, whose order the LiDAR hit codes follow); None
+        when the run had statics but they could not be found (the source no
+        longer loads, or holds another static world).
+    """
+    from tubeavoid.scenario import ScenarioError, load_scenario
+    from tubeavoid.world.static import static_separation
+
+    logged = np.asarray(result.static_separation, dtype=float)
+    if logged.size == 0:
+        return ()
+    source = str(result.meta.get("source", ""))
+    name = source.removeprefix("packaged:") if source else result.scenario
+    try:
+        statics = tuple(load_scenario(name).statics)
+    except (ScenarioError, OSError, ValueError):
+        return None
+    if not statics or logged.size > result.t.size:
+        return None
+    again = np.array([static_separation(p, statics) for p in result.position[: logged.size]])
+    return statics if np.allclose(again, logged, rtol=0.0, atol=1e-9) else None
+
+
 def regenerate_scans(
-    result: RunResult, scan_indices: np.ndarray, lidar: LidarParams
-) -> tuple[dict[int, np.ndarray], int]:
+    result: RunResult,
+    scan_indices: np.ndarray,
+    lidar: LidarParams,
+    statics: Sequence[StaticPrimitive] | None = None,
+    *,
+    return_hits: bool = False,
+) -> tuple:
     """Regenerate the LiDAR points of some scans, noise-free, from the logged state.
+
+    The call is the simulator's (:func:`tubeavoid.sim.simulate`):
+    ``lidar_scan(position, centres, radii, lidar, time_s=t, statics=statics)``
+    with the run's static world, so that the ground and static structure
+    return points and occlude what lies behind them.
 
     Parameters
     ----------
@@ -331,6 +385,12 @@ def regenerate_scans(
         Scan rows (into ``result.scan_t``) to regenerate.
     lidar : LidarParams
         Sensor parameters; noise and dropout must be zero.
+    statics : sequence of GroundPlane, Cylinder or Box, optional
+        The run's static world (``Scenario.statics``, in that order); None or
+        empty: spheres only.
+    return_hits : bool
+        Also return each scan's ``hit_index`` (sphere index, or the negative
+        codes of :mod:`tubeavoid.world.static`).
 
     Returns
     -------
@@ -338,24 +398,150 @@ def regenerate_scans(
         Scan index -> (N, 3) points, NED, m (ray order).
     matching : int
         Scans whose per-obstacle point counts equal the logged
-        ``scan_points_per_obstacle`` row.
+        ``scan_points_per_obstacle`` row and whose number of points (spheres,
+        ground and statics; no clutter) equals the logged ``scan_n_points``.
+    hits : dict
+        Only with ``return_hits``: scan index -> (N,) int hit codes.
     """
     from tubeavoid.world.lidar import lidar_scan
 
     if lidar.range_noise_std_m or lidar.dropout_prob:
         raise ValueError("regenerate_scans needs a noise-free LidarParams")
+    statics = tuple(statics) if statics else None  # as the loop: None keeps spheres only
     out: dict[int, np.ndarray] = {}
+    hits: dict[int, np.ndarray] = {}
     matching = 0
     n_obs = len(result.radii)
     for s in np.unique(np.asarray(scan_indices, dtype=int)):
         k = int(np.clip(round(result.scan_t[s] / result.dt), 0, result.t.size - 1))
         scan = lidar_scan(result.position[k], result.obstacle_centers[k], result.radii, lidar,
-                          time_s=float(result.scan_t[s]))
-        hits = scan.hit_index[scan.hit_index >= 0]
-        counts = np.bincount(hits, minlength=n_obs)[:n_obs]
-        matching += int(np.array_equal(counts, result.scan_points_per_obstacle[s]))
+                          time_s=float(result.scan_t[s]), statics=statics)
+        counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
+        matching += int(np.array_equal(counts, result.scan_points_per_obstacle[s])
+                        and len(scan.points) == int(result.scan_n_points[s]))
         out[int(s)] = scan.points
-    return out, matching
+        hits[int(s)] = scan.hit_index
+    return (out, matching, hits) if return_hits else (out, matching)
+
+
+def split_scan_points(
+    points: np.ndarray, hit_index: np.ndarray, max_points: int = MAX_SCAN_POINTS
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points of one scan to draw, by what they hit: spheres, structure, ground.
+
+    The ground (hit code -2) and the other statics (codes ``<= -3``) each get
+    up to a third of ``max_points``, the sphere points (codes ``>= 0``) the
+    rest; each group is thinned with :func:`decimate_points` (every k-th, ray
+    order). Clutter (-1) is never regenerated.
+
+    Returns
+    -------
+    spheres, structure, ground : ndarray, shape (n, 3)
+        NED, m; at most ``max_points`` rows in all.
+    """
+    from tubeavoid.world.static import GROUND_HIT
+
+    hit = np.asarray(hit_index)
+    ground = decimate_points(points[hit == GROUND_HIT], max_points // 3)
+    structure = decimate_points(points[hit <= -3], max_points // 3)
+    spheres = decimate_points(points[hit >= 0], max_points - len(ground) - len(structure))
+    return spheres, structure, ground
+
+
+# ------------------------------------------------------- static world meshes
+CYLINDER_SIDES = 16
+"""Sides of the polygonal prism drawn for a cylinder."""
+
+
+def cylinder_mesh(cyl: Cylinder, n_sides: int = CYLINDER_SIDES) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh of a vertical cylinder: a prism of ``n_sides`` sides with its caps.
+
+    Returns
+    -------
+    vertices : ndarray, shape (2 n_sides + 2, 3)
+        NED, m: the bottom ring (on the base, z = base z), the top ring
+        (``height`` above), then the bottom and the top cap centres. The ring
+        vertices lie on the cylinder's side.
+    faces : ndarray, shape (4 n_sides, 3), int
+    """
+    phi = 2.0 * np.pi * np.arange(n_sides) / n_sides
+    bx, by, bz = cyl.base
+    z_top, z_bot = cyl.z_range
+    ring = np.column_stack([bx + cyl.radius * np.cos(phi), by + cyl.radius * np.sin(phi)])
+    vertices = np.vstack([np.column_stack([ring, np.full(n_sides, z_bot)]),
+                          np.column_stack([ring, np.full(n_sides, z_top)]),
+                          [[bx, by, z_bot], [bx, by, z_top]]])
+    j = np.arange(n_sides)
+    jn = (j + 1) % n_sides
+    bot_c, top_c = 2 * n_sides, 2 * n_sides + 1
+    faces = np.vstack([np.column_stack([j, jn, j + n_sides]),
+                       np.column_stack([jn, jn + n_sides, j + n_sides]),
+                       np.column_stack([np.full(n_sides, bot_c), jn, j]),
+                       np.column_stack([np.full(n_sides, top_c), j + n_sides, jn + n_sides])])
+    return vertices, faces
+
+
+_BOX_FACES = np.array([[0, 1, 2], [0, 2, 3], [4, 6, 5], [4, 7, 6],  # top, bottom (NED z)
+                       [0, 4, 5], [0, 5, 1], [1, 5, 6], [1, 6, 2],
+                       [2, 6, 7], [2, 7, 3], [3, 7, 4], [3, 4, 0]])
+
+
+def box_mesh(box: Box) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh of a yawed box: its 8 corners and 12 triangles.
+
+    Returns
+    -------
+    vertices : ndarray, shape (8, 3)
+        NED, m: the footprint corners (:meth:`Box.corners_xy`) at the top
+        (smaller z), then the same four at the bottom.
+    faces : ndarray, shape (12, 3), int
+    """
+    xy = box.corners_xy()
+    z_top, z_bot = box.z_range
+    vertices = np.vstack([np.column_stack([xy, np.full(4, z_top)]),
+                          np.column_stack([xy, np.full(4, z_bot)])])
+    return vertices, _BOX_FACES.copy()
+
+
+def ground_polygon(ground: GroundPlane, lo_ned: np.ndarray, hi_ned: np.ndarray) -> np.ndarray:
+    """The part of the ground plane inside an axis-aligned box, as a convex polygon.
+
+    Parameters
+    ----------
+    ground : GroundPlane
+    lo_ned, hi_ned : array_like, shape (3,)
+        Box corners, NED, m (``lo <= hi`` on every axis).
+
+    Returns
+    -------
+    ndarray, shape (V, 3)
+        Polygon vertices in order (NED, m), on the plane and inside the box:
+        the box's horizontal rectangle clipped to ``lo_z <= z(x, y) <= hi_z``
+        (a flat ground gives the rectangle, a slope tilts and may cut it);
+        ``V = 0`` when the plane misses the box.
+    """
+    lo, hi = np.asarray(lo_ned, dtype=float), np.asarray(hi_ned, dtype=float)
+    poly = [np.array(v) for v in ((lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1]))]
+
+    def z_of(v: np.ndarray) -> float:
+        return float(ground.height_at(v[0], v[1]))
+
+    # Sutherland-Hodgman against the two half-planes z >= lo_z and z <= hi_z (z linear in x, y)
+    for inside in (lambda v: z_of(v) - lo[2], lambda v: hi[2] - z_of(v)):
+        out = []
+        for n, a in enumerate(poly):
+            b = poly[(n + 1) % len(poly)]
+            fa, fb = inside(a), inside(b)
+            if fa >= 0.0:
+                out.append(a)
+            if (fa >= 0.0) != (fb >= 0.0):
+                out.append(a + (b - a) * (fa / (fa - fb)))
+        poly = out
+        if not poly:
+            return np.zeros((0, 3))
+    xy = np.array(poly)
+    z = np.clip(ground.height_at(xy[:, 0], xy[:, 1]), lo[2], hi[2])  # rounding only
+    return np.column_stack([xy, z])
 
 
 def decision_candidates(result: RunResult, g: int) -> tuple[np.ndarray, np.ndarray]:
@@ -462,12 +648,78 @@ def _status_line(result: RunResult, t: float, k: int, step: int, g: int,
                    if detail else "")
 
 
-def _scene_box(result: RunResult, shown: np.ndarray, ticks: np.ndarray) -> tuple:
+_GROUND_COLOR, _CYLINDER_COLOR, _BOX_COLOR = "#b9a77e", "#7a5230", "#8e8ea8"
+_GROUND_PTS, _STRUCTURE_PTS = "#8c7a3e", "#d95f02"  # LiDAR points on them
+
+
+def _mesh_trace(name: str, vertices: np.ndarray, faces: np.ndarray, color: str, opacity: float,
+                hovertext: str | list[str], flat: bool) -> dict:
+    return {"type": "mesh3d", "name": name, **_xyz(vertices),
+            "i": faces[:, 0].tolist(), "j": faces[:, 1].tolist(), "k": faces[:, 2].tolist(),
+            "color": color, "opacity": opacity, "flatshading": flat, "showlegend": True,
+            "lighting": {"ambient": 0.6, "diffuse": 0.6, "specular": 0.05},
+            "hoverinfo": "text", "hovertext": hovertext}
+
+
+def _static_traces(statics: Sequence[StaticPrimitive], lo_ned: np.ndarray,
+                   hi_ned: np.ndarray) -> list[dict]:
+    """The static world as at most three mesh traces: ground, cylinders, boxes.
+
+    The ground is the plane's polygon inside the scene box (:func:`ground_polygon`,
+    translucent); every cylinder is one block of ``2 CYLINDER_SIDES + 2`` vertices
+    of one mesh, every box one block of 8; plotly clips what leaves the box.
+    """
+    out = []
+    for prim in statics:
+        if isinstance(prim, GroundPlane):
+            poly = ground_polygon(prim, lo_ned, hi_ned)
+            n = len(poly)
+            faces = np.array([(0, m, m + 1) for m in range(1, n - 1)], dtype=int).reshape(-1, 3)
+            slope = (f", slope {prim.slope_deg:g}° rising towards {prim.slope_azimuth_deg:g}°"
+                     if prim.slope_deg else "")
+            out.append(_mesh_trace("ground", poly, faces, _GROUND_COLOR, 0.35,
+                                   f"ground {prim.ground_z_m:g} m below z = 0{slope}", flat=True))
+            break  # one ground (Scenario.statics holds at most one)
+    for kind, name, color in ((Cylinder, "poles (cylinders)", _CYLINDER_COLOR),
+                              (Box, "walls, buildings (boxes)", _BOX_COLOR)):
+        verts, faces, text = [], [], []
+        for j, prim in enumerate(statics):
+            if not isinstance(prim, kind):
+                continue
+            v, f = cylinder_mesh(prim) if kind is Cylinder else box_mesh(prim)
+            faces.append(f + sum(len(b) for b in verts))
+            verts.append(v)
+            what = (f"r = {prim.radius:g} m, height {prim.height:g} m" if kind is Cylinder else
+                    "size {:g} x {:g} x {:g} m, yaw {:g}°".format(*prim.size, prim.yaw_deg))
+            text += [f"static {j + 1}: {what}"] * len(v)
+        if verts:
+            out.append(_mesh_trace(name, np.vstack(verts), np.vstack(faces), color,
+                                   0.9, text, flat=kind is Box))
+    return out
+
+
+def _statics_note(statics: Sequence[StaticPrimitive]) -> str:
+    n_cyl = sum(isinstance(p, Cylinder) for p in statics)
+    n_box = sum(isinstance(p, Box) for p in statics)
+    ground = any(isinstance(p, GroundPlane) for p in statics)
+    return (f" Static world: {'the ground (clipped to the box), ' if ground else ''}{n_cyl} "
+            f"cylinders and {n_box} boxes, intersected by the regenerated scans as in the run; "
+            f"scan points coloured by what they hit, the ground and the other statics each "
+            f"at most a third of the points drawn.")
+
+
+def _scene_box(result: RunResult, shown: np.ndarray, ticks: np.ndarray,
+               statics: Sequence[StaticPrimitive] = ()) -> tuple:
     """Ranges of the 3-D axes (plot coordinates, m).
 
     The box holds the path, the goal and every drawn obstacle's r_s sphere at
     the frames at which that obstacle is within the sensor range (an obstacle
-    farther away leaves the box, plotly clips it), plus 1 m.
+    farther away leaves the box, plotly clips it), plus 1 m. With statics: the
+    ground below each frame's position within the sensor range of it, and of
+    each cylinder or box within the sensor range of a frame's position, its
+    bounding box cut to that position's cube of half-side the sensor range
+    (so that a long wall or a far ground does not widen the box); the static
+    traces are clipped to the box.
     """
     parts = [result.position[ticks], result.goal[None, :]]
     for j in shown:
@@ -476,14 +728,27 @@ def _scene_box(result: RunResult, shown: np.ndarray, ticks: np.ndarray) -> tuple
             r = result.radii[j] + result.safety_margin_m
             c = result.obstacle_centers[near, j]
             parts += [c - r, c + r]
-    pts = np.vstack(parts) * _NED_TO_PLOT
-    return pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+    reach = result.sensor_range_m
+    at = result.position[ticks]
+    for prim in statics:
+        near = at[prim.signed_distance(at) <= reach]
+        if not near.size:
+            continue
+        if isinstance(prim, GroundPlane):
+            parts.append(np.column_stack([near[:, :2], prim.height_at(near[:, 0], near[:, 1])]))
+        else:
+            v = (cylinder_mesh(prim) if isinstance(prim, Cylinder) else box_mesh(prim))[0]
+            parts += [np.maximum(v.min(axis=0), near - reach),
+                      np.minimum(v.max(axis=0), near + reach)]
+    pts = np.vstack(parts)
+    return pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0  # NED
 
 
 def build_replay(
     result: RunResult,
     *,
     lidar: LidarParams | None = None,
+    statics: Sequence[StaticPrimitive] | None = None,
     frame_rate_hz: float = FRAME_RATE_HZ,
     max_frames: int = MAX_FRAMES,
     max_scan_points: int = MAX_SCAN_POINTS,
@@ -500,6 +765,11 @@ def build_replay(
     lidar : LidarParams, optional
         Sensor parameters to regenerate the scans with (noise and dropout are
         ignored); default :func:`scenario_lidar`.
+    statics : sequence of GroundPlane, Cylinder or Box, optional
+        The run's static world (``Scenario.statics``, in its order): drawn,
+        and intersected by the regenerated scans; ``()`` for none; default
+        :func:`scenario_statics` (none drawn when a run with statics does
+        not find them, and the page says so).
     frame_rate_hz, max_frames, max_scan_points, max_obstacles, max_candidates
         Decimation (module docstring).
     title : str, optional
@@ -515,6 +785,8 @@ def build_replay(
     """
     lidar = scenario_lidar(result) if lidar is None else replace(
         lidar, range_noise_std_m=0.0, dropout_prob=0.0)
+    found = scenario_statics(result) if statics is None else tuple(statics)
+    statics = found or ()
     ticks = replay_ticks(result, frame_rate_hz, max_frames)
     times = result.t[ticks]
     shown = shown_obstacles(result, max_obstacles)
@@ -529,7 +801,8 @@ def build_replay(
     dec_of = np.array([_last_at_or_before(result.dec_t, t) for t in times], dtype=int)
     wanted = scan_of[(scan_of >= 0)]
     wanted = wanted[~result.scan_lost[wanted].astype(bool)] if wanted.size else wanted
-    scans, matching = regenerate_scans(result, wanted, lidar)
+    scans, matching, scan_hits = regenerate_scans(result, wanted, lidar, statics,
+                                                  return_hits=True)
 
     data: list[dict] = []
     names: list[str] = []
@@ -559,6 +832,9 @@ def build_replay(
     add({"type": "scatter3d", "name": "goal", "mode": "markers", **_xyz(result.goal),
          "marker": {"size": 8, "color": "gold", "line": {"color": "black", "width": 1}},
          "hovertemplate": "goal<extra></extra>"})
+    box_lo, box_hi = _scene_box(result, shown, ticks, statics)
+    for trace in _static_traces(statics, box_lo, box_hi):
+        add(trace)
 
     i_flown = add({"type": "scatter3d", "name": "flown path", "mode": "lines",
                    "line": {"color": uav_color, "width": 5}, "hoverinfo": "skip",
@@ -592,9 +868,18 @@ def build_replay(
                  "marker": {"size": 4, "color": []},
                  "hovertemplate": "%{text}<extra></extra>", "text": [],
                  "x": [], "y": [], "z": []}, dynamic=True)
-    i_pts = add({"type": "scatter3d", "name": "LiDAR points (scan)", "mode": "markers",
-                 "marker": {"size": 1.6, "color": "#333333"}, "hoverinfo": "skip",
-                 "x": [], "y": [], "z": []}, dynamic=True)
+    i_pts = add({"type": "scatter3d",
+                 "name": "LiDAR points: spheres" if statics else "LiDAR points (scan)",
+                 "mode": "markers", "marker": {"size": 1.6, "color": "#333333"},
+                 "hoverinfo": "skip", "x": [], "y": [], "z": []}, dynamic=True)
+    i_pts_static = i_pts_ground = -1
+    if statics:  # the points of the static world, coloured by what they hit
+        i_pts_static = add({"type": "scatter3d", "name": "LiDAR points: structure",
+                            "mode": "markers", "marker": {"size": 1.6, "color": _STRUCTURE_PTS},
+                            "hoverinfo": "skip", "x": [], "y": [], "z": []}, dynamic=True)
+        i_pts_ground = add({"type": "scatter3d", "name": "LiDAR points: ground",
+                            "mode": "markers", "marker": {"size": 1.6, "color": _GROUND_PTS},
+                            "hoverinfo": "skip", "x": [], "y": [], "z": []}, dynamic=True)
     i_kept = add({"type": "scatter3d", "name": "candidates kept", "mode": "markers",
                   "marker": {"size": 3, "color": "#1a9850"},
                   "hovertemplate": "candidate (kept)<extra></extra>",
@@ -697,7 +982,14 @@ def build_replay(
         upd[i_est] = {**_xyz(result.track_x[rows, 0:3]), "text": est_txt,
                       "marker": {"color": shade}}
         pts = scans.get(s, np.zeros((0, 3))) if s >= 0 else np.zeros((0, 3))
-        upd[i_pts] = _xyz(decimate_points(pts, max_scan_points))
+        if statics:
+            hit = scan_hits.get(s, np.zeros(0, dtype=int)) if s >= 0 else np.zeros(0, dtype=int)
+            on_spheres, on_structure, on_ground = split_scan_points(pts, hit, max_scan_points)
+            upd[i_pts] = _xyz(on_spheres)
+            upd[i_pts_static] = _xyz(on_structure)
+            upd[i_pts_ground] = _xyz(on_ground)
+        else:
+            upd[i_pts] = _xyz(decimate_points(pts, max_scan_points))
         cand, kept = (decision_candidates(result, g) if g >= 0
                       else (np.zeros((0, 3)), np.zeros(0, bool)))
         drawn_kept, drawn_pruned = decimate_candidates(cand, kept, max_candidates)
@@ -719,7 +1011,8 @@ def build_replay(
     for i, d in zip(animated, frames[0]["data"], strict=True):
         data[i] = _merge(data[i], d)
 
-    lo, hi = _scene_box(result, shown, ticks)
+    lo, hi = box_lo * _NED_TO_PLOT, box_hi * _NED_TO_PLOT  # plot axes: altitude up
+    lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
     span = np.maximum(hi - lo, 1e-6)
     aspect = span / span.max()
     # one tick step on the three axes (at most 5 ticks on the longest): the tick labels
@@ -777,8 +1070,12 @@ def build_replay(
         f"Frames every {_step_s(times):.2f} s of simulated time ({len(frames)} frames). "
         f"LiDAR points regenerated noise-free from the logged positions (no range noise, "
         f"dropout or clutter); {matching} of {n_scans} regenerated scans match the logged "
-        f"per-obstacle point counts; at most {max_scan_points} points per scan (every k-th ray). "
+        f"point counts (per obstacle and in all); at most {max_scan_points} points per scan "
+        "(every k-th ray). "
         f"{len(shown)} of {len(result.radii)} obstacles drawn."
+        + (_statics_note(statics) if statics else "")
+        + (" The run had a static world (ground, poles or boxes) that was not found: it is "
+           "not drawn and the scans were regenerated without it." if found is None else "")
         + (f" Candidates: those the run logged (at most {_logged_per_decision(result)} per "
            f"decision, every k-th plus the chosen one, with the law's own pruning verdict), "
            f"at most {max_candidates} drawn per decision."
@@ -820,6 +1117,9 @@ def _swatch(d: dict) -> str:
     def svg(body: str) -> str:
         return f'<svg width="28" height="12" viewBox="0 0 28 12">{body}</svg>'
 
+    if d["type"] == "mesh3d" and "colorscale" not in d:  # one colour (the static world)
+        return svg(f'<rect x="3" y="1" width="22" height="10" fill="{escape(d["color"])}" '
+                   f'fill-opacity="{max(d["opacity"], 0.3):.2f}"/>')
     if d["type"] == "mesh3d":
         stops = [c for _, c in d["colorscale"]]
         # the last stop is the grey of an r_s drawn from the truth
@@ -1113,6 +1413,7 @@ def write_replay(
     path: str | Path,
     *,
     lidar: LidarParams | None = None,
+    statics: Sequence[StaticPrimitive] | None = None,
     frame_rate_hz: float = FRAME_RATE_HZ,
     max_frames: int = MAX_FRAMES,
     max_scan_points: int = MAX_SCAN_POINTS,
@@ -1129,7 +1430,7 @@ def write_replay(
     -------
     ReplayInfo
     """
-    built = build_replay(result, lidar=lidar, frame_rate_hz=frame_rate_hz,
+    built = build_replay(result, lidar=lidar, statics=statics, frame_rate_hz=frame_rate_hz,
                          max_frames=max_frames, max_scan_points=max_scan_points,
                          max_obstacles=max_obstacles, max_candidates=max_candidates,
                          title=title)
