@@ -407,3 +407,258 @@ def test_index_page_links_in_order(tmp_path):
                      "figures/sim2%20separation.png"]
     assert page.index("<h2>Replays</h2>") < page.index("<h2>Figures</h2>")
     assert "Reproduction &lt;1&gt;" in page and "sim1 &amp; tube" in page
+
+
+# ------------------------------------------------------------ static world
+STREET = """
+name = "street"
+description = "replay test: a sloped ground, a pole, a yawed wall partly hiding a sphere"
+duration_s = 3.0
+
+[uav]
+position = [0.0, 0.0, 0.0]
+goal = [30.0, 0.0, 0.0]
+
+[world]
+ground_z_m = 4.0
+ground_slope_deg = 3.0
+ground_slope_azimuth_deg = 90.0
+
+[[static]]
+type = "cylinder"
+base = [8.0, 2.0, 4.0]
+radius = 0.3
+height = 10.0
+
+[[static]]
+type = "box"
+center = [12.0, -5.0, 0.0]
+size = [0.5, 4.0, 8.0]
+yaw_deg = 20.0
+
+[[obstacles]]
+radius = 1.5
+position = [17.0, -5.0, 0.0]
+velocity = [0.0, 0.0, 0.0]
+"""
+STATIC_NAMES = ("ground", "poles (cylinders)", "walls, buildings (boxes)")
+
+
+@pytest.fixture(scope="module")
+def street(tmp_path_factory) -> tuple:
+    """A noise-free run among statics, with every scan the loop's LiDAR returned."""
+    from tubeavoid.sim import loop
+
+    path = tmp_path_factory.mktemp("street") / "street.toml"
+    path.write_text(STREET, encoding="utf-8")
+    scen = load_scenario(str(path))
+    seen = []
+
+    def recording(*args, **kwargs):
+        scan = lidar_scan(*args, **kwargs)
+        seen.append(scan)
+        return scan
+
+    lidar_scan = loop.lidar_scan
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(loop, "lidar_scan", recording)
+        result = simulate(scen, "none")
+    return scen, result, seen
+
+
+@pytest.fixture(scope="module")
+def street_built(street) -> dict:
+    _, result, _ = street
+    return rp.build_replay(result)  # sensor and statics found from the run's source
+
+
+def _ned(d: dict) -> np.ndarray:
+    return _pts(d) * UP
+
+
+def test_regenerated_scans_with_statics_are_the_loop_scans(street):
+    scen, result, seen = street
+    assert len(seen) == result.scan_t.size > 20
+    idx = np.arange(result.scan_t.size)
+    scans, matching, hits = rp.regenerate_scans(result, idx, scen.params.sensor, scen.statics,
+                                                return_hits=True)
+    assert matching == result.scan_t.size
+    for s, scan in enumerate(seen):  # exactly what the vehicle saw: points and hit codes
+        assert np.array_equal(scans[s], scan.points) and np.array_equal(hits[s], scan.hit_index)
+    codes = np.concatenate(list(hits.values()))
+    # ground, then statics[j] -> -(3 + j): the pole, the wall; and the sphere
+    assert set(codes.tolist()) == {-2, -4, -5, 0}
+    # without the statics the ground returns are missing and the wall hides nothing
+    flat, m0 = rp.regenerate_scans(result, idx, scen.params.sensor)
+    assert m0 == 0
+    hidden = [s for s in idx if len(flat[s]) > result.scan_points_per_obstacle[s, 0]]
+    assert len(hidden) > 10  # sphere points behind the wall, occluded in the run
+
+
+def test_scenario_statics_found_only_when_they_fit_the_log(street, sim2):
+    scen, result, _ = street
+    assert rp.scenario_statics(result) == scen.statics
+    assert rp.scenario_statics(sim2[1]) == ()  # no static world: nothing to look up
+    other = dataclasses.replace(result, meta={**result.meta, "source": "packaged:sim2"})
+    assert rp.scenario_statics(other) is None  # sim2 has no statics: not the run's world
+    b = rp.build_replay(other, lidar=scen.params.sensor)
+    assert not set(STATIC_NAMES) & set(b["names"]) and "was not found" in b["note"]
+
+
+def test_cylinder_and_box_meshes():
+    from tubeavoid.world import Box, Cylinder
+
+    cyl = Cylinder((3.0, -2.0, 5.0), 0.4, 7.0)
+    v, f = rp.cylinder_mesh(cyl, 12)
+    assert v.shape == (26, 3) and f.shape == (48, 3) and f.max() == 25
+    np.testing.assert_allclose(np.hypot(v[:24, 0] - 3.0, v[:24, 1] + 2.0), 0.4, atol=1e-12)
+    np.testing.assert_allclose(v[:12, 2], 5.0)  # bottom ring on the base
+    np.testing.assert_allclose(v[12:24, 2], -2.0)  # top ring 7 m up
+    np.testing.assert_allclose(v[24:], [[3.0, -2.0, 5.0], [3.0, -2.0, -2.0]])  # cap centres
+    np.testing.assert_allclose(cyl.signed_distance(v), 0.0, atol=1e-12)  # all on the surface
+    box = Box((1.0, 2.0, -3.0), (4.0, 1.0, 6.0), 30.0)
+    v, f = rp.box_mesh(box)
+    c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
+    corners = np.array([[1.0 + c * x - s * y, 2.0 + s * x + c * y, -3.0 + z]
+                        for x in (-2, 2) for y in (-0.5, 0.5) for z in (-3, 3)])
+    np.testing.assert_allclose(np.sort(v, axis=0), np.sort(corners, axis=0), atol=1e-12)
+    assert {tuple(np.round(p, 9)) for p in v} == {tuple(np.round(p, 9)) for p in corners}
+    # both closed meshes: every edge used once in each direction
+    for faces in (f, rp.cylinder_mesh(cyl, 12)[1]):
+        edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+        fwd = {tuple(e) for e in edges.tolist()}
+        assert len(fwd) == len(edges) and all((j, i) in fwd for i, j in fwd)
+
+
+def test_ground_polygon_on_the_plane_and_inside_the_box():
+    from tubeavoid.world import GroundPlane
+
+    lo, hi = np.array([-5.0, -10.0, -6.0]), np.array([35.0, 10.0, 6.0])
+    flat = rp.ground_polygon(GroundPlane(4.0), lo, hi)  # the box's floor rectangle at z = 4
+    np.testing.assert_allclose(flat, [[-5, -10, 4], [35, -10, 4], [35, 10, 4], [-5, 10, 4]])
+    steep = GroundPlane(4.0, 20.0, 0.0)  # rises to the north: z = 4 - 0.364 x
+    poly = rp.ground_polygon(steep, lo, hi)
+    np.testing.assert_allclose(steep.signed_distance(poly), 0.0, atol=1e-9)
+    assert np.all(poly >= lo - 1e-9) and np.all(poly <= hi + 1e-9)
+    # cut where the plane leaves the box: z = 6 at x = -5.5 (outside), z = -6 at x = 27.5
+    assert poly[:, 0].min() == pytest.approx(-5.0) and poly[:, 0].max() == pytest.approx(
+        10.0 / np.tan(np.radians(20.0)))
+    assert len(rp.ground_polygon(GroundPlane(50.0), lo, hi)) == 0  # below the box
+
+
+def test_static_traces_drawn_once_in_the_box(street, street_built):
+    scen, result, _ = street
+    b = street_built
+    fig, names = b["figure"], b["names"]
+    ground, cyl, box = scen.statics
+    for name in STATIC_NAMES:  # static, one mesh each, with a legend row
+        i = names.index(name)
+        assert fig["data"][i]["type"] == "mesh3d" and i not in b["animated"]
+        assert [r["traces"] for r in b["legend"] if r["label"] == name] == [[i]]
+    # 19 + 1 per obstacle as without statics, the three meshes and two more point traces
+    assert len(names) == 19 + len(result.radii) + len(STATIC_NAMES) + 2
+    scene = fig["layout"]["scene"]
+    lo = np.array([scene["xaxis"]["range"][0], scene["yaxis"]["range"][1],
+                   scene["zaxis"]["range"][0]])
+    hi = np.array([scene["xaxis"]["range"][1], scene["yaxis"]["range"][0],
+                   scene["zaxis"]["range"][1]])
+    # the ground: the plane's polygon inside the box, tilted by the slope (rises east)
+    g = _ned(fig["data"][names.index("ground")])
+    assert len(g) >= 3
+    np.testing.assert_allclose(ground.signed_distance(g), 0.0, atol=0.01)
+    p = g * UP
+    assert np.all(p >= lo - 0.01) and np.all(p <= hi + 0.01)
+    east = g[:, 1]
+    assert np.ptp(g[:, 2]) > 0.1 and np.corrcoef(east, g[:, 2])[0, 1] < -0.99
+    # the box frames the flight and the ground below it, not the infinite plane
+    alt = -result.position[:, 2]
+    assert lo[2] < alt.min() and alt.max() < hi[2]
+    under = ground.height_at(result.position[:, 0], result.position[:, 1])
+    assert lo[2] <= -under.max() and -under.max() - lo[2] <= 1.0 + 1e-9
+    # horizontally: the path and goal, and what of the statics lies within sensor range of it
+    path_lo = np.minimum(result.position.min(axis=0), result.goal) * UP
+    path_hi = np.maximum(result.position.max(axis=0), result.goal) * UP
+    reach = result.sensor_range_m + 1.0
+    assert np.all(lo[:2] <= path_lo[:2] - 1.0) and np.all(hi[:2] >= path_hi[:2] + 1.0)
+    assert np.all(lo[:2] >= path_lo[:2] - reach) and np.all(hi[:2] <= path_hi[:2] + reach)
+    assert lo[1] <= box.corners_xy()[:, 1].min() - 1.0 + 1e-9  # the wall's far (west) end
+    v = _ned(fig["data"][names.index("poles (cylinders)")])
+    assert len(v) == 2 * rp.CYLINDER_SIDES + 2
+    np.testing.assert_allclose(cyl.signed_distance(v), 0.0, atol=0.01)  # 1 cm rounding
+    v = _ned(fig["data"][names.index("walls, buildings (boxes)")])
+    np.testing.assert_allclose(v, rp.box_mesh(box)[0], atol=0.005)
+
+
+def test_scene_box_is_not_widened_by_the_ground(street, sim2):
+    from tubeavoid.world import GroundPlane
+
+    for result in (street[1], sim2[1]):
+        ticks = rp.replay_ticks(result)
+        shown = rp.shown_obstacles(result)
+        lo0, hi0 = rp._scene_box(result, shown, ticks)
+        lo, hi = rp._scene_box(result, shown, ticks, (GroundPlane(5000.0),))
+        assert np.array_equal(lo, lo0) and np.array_equal(hi, hi0)  # beyond the sensor range
+        near = GroundPlane(6.0)
+        lo, hi = rp._scene_box(result, shown, ticks, (near,))
+        assert np.array_equal(lo[:2], lo0[:2]) and np.array_equal(hi[:2], hi0[:2])
+        assert hi[2] == pytest.approx(max(hi0[2], 7.0))  # NED: down to the ground + 1 m
+
+
+def test_street_frames_split_the_points_by_what_they_hit(street, street_built):
+    scen, result, seen = street
+    b = street_built
+    ground, cyl, box = scen.statics
+    assert b["scans_matching"] == b["scans_checked"] > 20
+    ticks = rp.replay_ticks(result)
+    for f in (0, len(ticks) // 2, len(ticks) - 1):
+        k = ticks[f]
+        s = int(np.searchsorted(result.scan_t, result.t[k] + 1e-9)) - 1
+        hit = seen[s].hit_index
+        sph = _ned(_frame_trace(b, f, "LiDAR points: spheres"))
+        st = _ned(_frame_trace(b, f, "LiDAR points: structure"))
+        gr = _ned(_frame_trace(b, f, "LiDAR points: ground"))
+        assert len(sph) + len(st) + len(gr) <= rp.MAX_SCAN_POINTS
+        assert 0 < len(gr) <= rp.MAX_SCAN_POINTS // 3 and len(st) <= rp.MAX_SCAN_POINTS // 3
+        # every k-th point of each group in ray order, the spheres in the budget left
+        pts = seen[s].points
+        for got, group, cap in ((gr, hit == -2, 100), (st, hit <= -3, 100),
+                                (sph, hit >= 0, 300 - len(gr) - len(st))):
+            np.testing.assert_allclose(got, rp.decimate_points(pts[group], cap), atol=0.005)
+        np.testing.assert_allclose(ground.signed_distance(gr), 0.0, atol=0.01)
+        if len(st):
+            d = np.minimum(np.abs(cyl.signed_distance(st)), np.abs(box.signed_distance(st)))
+            assert d.max() < 0.01
+        if len(sph):
+            c = result.obstacle_centers[k, 0]
+            np.testing.assert_allclose(np.linalg.norm(sph - c, axis=1), 1.5, atol=0.01)
+
+
+def test_without_statics_the_figure_is_unchanged(sim2, built):
+    scen, result = sim2
+    assert built["names"] == (
+        "path (whole run)", "obstacle centre paths", "goal", "flown path", "vehicle",
+        "obstacles", RS, "track estimates", "LiDAR points (scan)", "candidates kept",
+        "candidates pruned", "aiming point", "obstacle 1", "obstacle 2", "obstacle 3",
+        "safety margin 2 m", "body radius 0.4 m", "detected", "estimate used",
+        "min separation", "avoidance / goal / collision", "now")
+    again = rp.build_replay(result, lidar=scen.params.sensor, statics=())
+    assert again["figure"] == built["figure"] and again["legend"] == built["legend"]
+    assert "Static world" not in built["note"]
+
+
+def test_plotly_accepts_the_street_figure(street):
+    go = pytest.importorskip("plotly.graph_objects")
+    _, result, _ = street
+    b = rp.build_replay(result, frame_rate_hz=2.0)
+    fig = go.Figure(b["figure"])
+    assert len(fig.data) == len(b["names"]) == 25
+
+
+def test_split_scan_points_budgets():
+    pts = np.arange(3000.0).reshape(1000, 3)
+    hit = np.repeat([-2, -4, 0, -1], [700, 250, 40, 10])  # ground, a static, a sphere, clutter
+    sph, st, gr = rp.split_scan_points(pts, hit, 300)
+    assert len(gr) == 100 and len(st) == 84 and len(sph) == 40  # 700/7, 250/3 rounded up
+    assert np.array_equal(gr[1], pts[7]) and np.array_equal(st[0], pts[700])
+    sph, st, gr = rp.split_scan_points(pts, np.repeat([-2, 0], [50, 950]), 300)
+    assert len(gr) == 50 and len(st) == 0 and len(sph) == 238  # ceil(950 / 250) = 4

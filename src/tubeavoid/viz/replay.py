@@ -693,8 +693,9 @@ def _static_traces(statics: Sequence[StaticPrimitive], lo_ned: np.ndarray,
                     "size {:g} x {:g} x {:g} m, yaw {:g}°".format(*prim.size, prim.yaw_deg))
             text += [f"static {j + 1}: {what}"] * len(v)
         if verts:
+            # boxes half see-through: a wall in front of the flight must not hide it
             out.append(_mesh_trace(name, np.vstack(verts), np.vstack(faces), color,
-                                   0.9, text, flat=kind is Box))
+                                   0.9 if kind is Cylinder else 0.6, text, flat=kind is Box))
     return out
 
 
