@@ -156,3 +156,76 @@ def test_playback_follows_the_clock(opened):
     # 4x real time at 10 frames per simulated second: at most 40 frames per wall second
     assert 0 < p["frame_playing"] <= 40 * p["wall_s"] + 1
     assert p["frame_later"] == p["frame_paused"]  # pause stops it
+
+
+# --------------------------------------------------------------- static world
+STREET = """
+name = "street"
+description = "browser test: a ground, a pole and a wall beside the straight flight"
+duration_s = 2.0
+
+[uav]
+position = [0.0, 0.0, 0.0]
+goal = [30.0, 0.0, 0.0]
+
+[world]
+ground_z_m = 4.0
+
+[[static]]
+type = "cylinder"
+base = [8.0, 2.0, 4.0]
+radius = 0.3
+height = 10.0
+
+[[static]]
+type = "box"
+center = [12.0, -5.0, 0.0]
+size = [0.5, 4.0, 8.0]
+yaw_deg = 20.0
+
+[[obstacles]]
+radius = 1.5
+position = [17.0, -5.0, 0.0]
+velocity = [0.0, 0.0, 0.0]
+"""
+STATICS = ("ground", "poles (cylinders)", "walls, buildings (boxes)")
+
+
+@pytest.fixture(scope="module")
+def street_page(tmp_path_factory):
+    """The replay of a run among statics: status, and screenshots with and without them."""
+    pytest.importorskip("plotly")
+    from tubeavoid.scenario import load_scenario
+    from tubeavoid.sim import simulate
+    from tubeavoid.viz.replay import write_replay
+
+    folder = tmp_path_factory.mktemp("street")
+    (folder / "street.toml").write_text(STREET, encoding="utf-8")
+    scen = load_scenario(str(folder / "street.toml"))
+    info = write_replay(simulate(scen, "none"), folder / "street.html")
+    idx = [info.trace_names.index(n) for n in STATICS]
+    with Browser(1400, 800) as browser:
+        browser.open(file_url(info.path, "frame=10"), READY, timeout=90)
+        status = json.loads(browser.evaluate("JSON.stringify(window.__replayStatus)"))
+        shown = browser.screenshot()
+        browser.evaluate(f"Plotly.restyle(document.getElementById('replay'), {{visible: false}}, "
+                         f"{json.dumps(idx)}).then(function () {{ return 0; }})")
+        time.sleep(0.3)
+        hidden = browser.screenshot()
+        console = list(browser.console)
+    return {"info": info, "idx": idx, "status": status, "shown": shown, "hidden": hidden,
+            "console": console}
+
+
+def test_statics_are_drawn_without_errors(street_page):
+    status, info = street_page["status"], street_page["info"]
+    assert status["ready"] and status["errors"] == [] and status["webgl"]
+    assert not [c for c in street_page["console"] if c[0] in ("error", "exception", "assert")]
+    assert status["n_traces"] == info.n_traces == 25  # 20 for one obstacle, 3 meshes, 2 point sets
+    ground, poles, boxes = (status["trace_points"][i] for i in street_page["idx"])
+    assert (ground, poles, boxes) == (4, 34, 8)  # a flat ground's quad, 16-sided pole, 8 corners
+    assert info.scans_matching == info.scans_checked > 0
+    a, b = _image(street_page["shown"]), _image(street_page["hidden"])
+    scene = (slice(80, 640), slice(0, 880))
+    changed = np.any(np.abs(a[scene] - b[scene]) > 0.1, axis=2).mean()
+    assert changed > 0.05  # the ground, the pole and the wall cover a good part of the view
