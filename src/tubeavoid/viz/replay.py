@@ -13,7 +13,10 @@ see :func:`plotly_bundle`) and one plotly figure with two panels:
   when a track of that obstacle is live, else on the truth and drawn grey),
   the track estimates (black: usable, grey: not yet), the current scan's
   LiDAR points, the candidates of the current guidance decision (kept and
-  pruned, as logged by the run) and its aiming point, and the goal;
+  pruned, as logged by the run) and its aiming point, and the goal; with a
+  static world (``[world] ground_z_m``, ``[[static]]``, docs/SCENES.md), the
+  ground, the cylinders and the boxes, which do not move and are drawn once
+  (not in the frames), and the scan's points split by what they hit;
 - the separation (vehicle centre to obstacle surface) against time with a
   cursor at the current time, the safety margin and body radius lines, and
   the event markers of :func:`tubeavoid.sim.events.extract_events` (the same
@@ -30,13 +33,34 @@ Decimation (what a frame holds):
 - LiDAR points: the run does not log them, so the scan in force at each frame
   (the last one at or before the frame time) is regenerated with
   :func:`tubeavoid.world.lidar_scan` from the logged vehicle position and
-  obstacle centres at the scan tick, without range noise, per-point dropout or
-  clutter (those draw random numbers the log does not hold). For a noise-free
-  run this is exactly the scan the vehicle saw; the page states how many
-  regenerated scans match the logged per-obstacle point counts. A scan lost to
+  obstacle centres at the scan tick and the run's static world (the
+  simulator's own call), without range noise, per-point dropout or clutter
+  (those draw random numbers the log does not hold). For a noise-free run
+  this is exactly the scan the vehicle saw, ground and wall returns and
+  occlusion included; the page states how many regenerated scans match the
+  logged per-obstacle point counts and number of points. A scan lost to
   whole-scan dropout is drawn as no points. At most ``max_scan_points``
   points per scan: every ``ceil(n / max_scan_points)``-th point in ray order,
-  which keeps the angular coverage;
+  which keeps the angular coverage. With statics the points are three traces
+  by hit code (:mod:`tubeavoid.world.static`): the ground (-2) and the other
+  statics (<= -3) each up to a third of the budget, the spheres (>= 0) the
+  rest, each thinned the same way (:func:`split_scan_points`): a ground can
+  return 95 % of a scan's rays, and would leave the spheres a few points;
+- static world: a run does not store its primitives, so they are given
+  (``statics=``, e.g. ``Scenario.statics``) or looked up from the run's
+  source and kept only if they reproduce its logged ``static_separation``
+  (:func:`scenario_statics`). At most three mesh traces whatever their
+  number, as for the spheres: the ground as the plane's convex polygon inside
+  the scene box (a quad when flat, tilted by a slope, cut where a slope leaves
+  the box: :func:`ground_polygon`; translucent), every cylinder a
+  ``CYLINDER_SIDES``-sided prism with its caps in one mesh
+  (:func:`cylinder_mesh`), every box its 8 yawed corners and 12 triangles in
+  another (:func:`box_mesh`; half see-through, a wall in front must not hide
+  the flight). The scene box (:func:`_scene_box`) frames the flight: it takes
+  in the ground below each frame's position and the part of each cylinder or
+  box within the sensor range of one, never the whole plane or a long wall,
+  and plotly clips what leaves it. A run without statics builds the same
+  figure as before they existed;
 - spheres: a latitude/longitude mesh of ``SPHERE_LON x SPHERE_LAT`` cells;
   coordinates are rounded to 1 cm. All true spheres are one mesh trace and
   all ``r_s`` spheres another (the colour of each obstacle's block of
@@ -55,7 +79,10 @@ Decimation (what a frame holds):
   each minimum kept.
 
 Size and speed (``benchmarks/bench_replay.py``): a Sim II replay (10.3 s, 105
-frames, 22 traces) is about 3.9 MB; what its cold open costs in headless
+frames, 22 traces) is about 3.9 MB; an urban encounter's (tube-safe, 12.7 s,
+129 frames, 5 cylinders and 3 boxes on a ground) 4.7 MB and 27 traces, of
+which the static world adds 0.16 MB (its regenerated scans have about 89,000
+points each, and take about 2 s in all to cast); what its cold open costs in headless
 Chromium (software WebGL) is plotly.js's parse (the partial bundle takes about
 40 % of the full one's time), the scene's WebGL set-up (shader programs, and the
 3-D tick labels and axis titles, which plotly turns into triangles one distinct
