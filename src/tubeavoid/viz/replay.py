@@ -45,7 +45,7 @@ Decimation (what a frame holds):
   by hit code (:mod:`tubeavoid.world.static`): the ground (-2) and the other
   statics (<= -3) each up to a third of the budget, the spheres (>= 0) the
   rest, each thinned the same way (:func:`split_scan_points`): a ground can
-  return 95 % of a scan's rays, and would leave the spheres a few points;
+  hold 95 % of a scan's points, and would leave the spheres a few points;
 - static world: a run does not store its primitives, so they are given
   (``statics=``, e.g. ``Scenario.statics``) or looked up from the run's
   source and kept only if they reproduce its logged ``static_separation``
@@ -79,19 +79,20 @@ Decimation (what a frame holds):
   each minimum kept.
 
 Size and speed (``benchmarks/bench_replay.py``): a Sim II replay (10.3 s, 105
-frames, 22 traces) is about 3.9 MB; an urban encounter's (tube-safe, 12.7 s,
-129 frames, 5 cylinders and 3 boxes on a ground) 4.7 MB and 27 traces, of
-which the static world adds 0.16 MB (its regenerated scans have about 89,000
-points each, and take about 2 s in all to cast); what its cold open costs in headless
-Chromium (software WebGL) is plotly.js's parse (the partial bundle takes about
-40 % of the full one's time), the scene's WebGL set-up (shader programs, and the
-3-D tick labels and axis titles, which plotly turns into triangles one distinct
-string at a time, at a cost growing with its length) and plotly's SVG legend
-(it measures every entry); the frames themselves (JSON, 2 MB) parse in tens of
-milliseconds. Hence the two sphere meshes, the short axis titles, the shared
-tick step, a single marker symbol (each 3-D marker symbol is also a glyph to
-triangulate) and legends written as HTML beside the plot (a click on an entry
-hides or shows its traces, as in plotly's).
+frames, 22 traces) is about 3.9 MB; an urban encounter's (not in the benchmark:
+tube-safe, 12.7 s, 129 frames, 5 cylinders and 3 boxes on a ground) 4.72 MB and
+27 traces (4.56 MB and 22 before the static world was drawn); its scans, about
+89,000 points each with the ground, make it 2 to 3 s to build (0.8 s without).
+What a replay's cold open costs in headless Chromium (software WebGL) is
+plotly.js's parse (the partial bundle takes about 40 % of the full one's time),
+the scene's WebGL set-up (shader programs, and the 3-D tick labels and axis
+titles, which plotly turns into triangles one distinct string at a time, at a
+cost growing with its length) and plotly's SVG legend (it measures every
+entry); the frames themselves (JSON, 2 MB) parse in tens of milliseconds. Hence
+the two sphere meshes (and at most three static ones), the short axis titles,
+the shared tick step, a single marker symbol (each 3-D marker symbol is also a
+glyph to triangulate) and legends written as HTML beside the plot (a click on
+an entry hides or shows its traces, as in plotly's).
 
 The page reads ``#frame=N`` from its URL at load and starts at frame ``N``. It
 records uncaught errors and ``console.error``/``console.warn`` calls, and
