@@ -12,6 +12,7 @@ import dataclasses
 import io
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,35 +160,8 @@ def test_playback_follows_the_clock(opened):
 
 
 # --------------------------------------------------------------- static world
-STREET = """
-name = "street"
-description = "browser test: a ground, a pole and a wall beside the straight flight"
-duration_s = 2.0
-
-[uav]
-position = [0.0, 0.0, 0.0]
-goal = [30.0, 0.0, 0.0]
-
-[world]
-ground_z_m = 4.0
-
-[[static]]
-type = "cylinder"
-base = [8.0, 2.0, 4.0]
-radius = 0.3
-height = 10.0
-
-[[static]]
-type = "box"
-center = [12.0, -5.0, 0.0]
-size = [0.5, 4.0, 8.0]
-yaw_deg = 20.0
-
-[[obstacles]]
-radius = 1.5
-position = [17.0, -5.0, 0.0]
-velocity = [0.0, 0.0, 0.0]
-"""
+# A ground, a pole and a yawed wall beside the straight flight (tests/data).
+STREET = (Path(__file__).parents[1] / "data" / "street.toml").read_text(encoding="utf-8")
 STATICS = ("ground", "poles (cylinders)", "walls, buildings (boxes)")
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -410,37 +411,13 @@ def test_index_page_links_in_order(tmp_path):
 
 
 # ------------------------------------------------------------ static world
-STREET = """
-name = "street"
-description = "replay test: a sloped ground, a pole, a yawed wall partly hiding a sphere"
-duration_s = 3.0
-
-[uav]
-position = [0.0, 0.0, 0.0]
-goal = [30.0, 0.0, 0.0]
-
-[world]
-ground_z_m = 4.0
-ground_slope_deg = 3.0
-ground_slope_azimuth_deg = 90.0
-
-[[static]]
-type = "cylinder"
-base = [8.0, 2.0, 4.0]
-radius = 0.3
-height = 10.0
-
-[[static]]
-type = "box"
-center = [12.0, -5.0, 0.0]
-size = [0.5, 4.0, 8.0]
-yaw_deg = 20.0
-
-[[obstacles]]
-radius = 1.5
-position = [17.0, -5.0, 0.0]
-velocity = [0.0, 0.0, 0.0]
-"""
+# The browser test's street (tests/data), on a 3 degree slope rising to the east.
+STREET = (
+    (Path(__file__).parents[1] / "data" / "street.toml").read_text(encoding="utf-8")
+    .replace("duration_s = 2.0\n", "duration_s = 3.0\n")
+    .replace("ground_z_m = 4.0\n",
+             "ground_z_m = 4.0\nground_slope_deg = 3.0\nground_slope_azimuth_deg = 90.0\n")
+)
 STATIC_NAMES = ("ground", "poles (cylinders)", "walls, buildings (boxes)")
 
 
