@@ -190,6 +190,12 @@ def _points(value: Any) -> tuple[np.ndarray, int]:
         return np.zeros((0, 3)), 0
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+    # A finite sum proves every value finite (NaN and inf propagate) in one
+    # pass; only a scan that fails it (or overflows) is checked point by point.
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = float(pts.sum())
+    if math.isfinite(total):
+        return pts, 0
     finite = np.isfinite(pts).all(axis=1)
     if finite.all():
         return pts, 0

@@ -194,3 +194,21 @@ def test_registry_is_the_one_list_of_algorithms():
         scenario_from_dict({"name": "x", "duration_s": 1.0,
                             "uav": {"position": [0, 0, 0], "goal": [1, 0, 0]},
                             "sim": {"sensor_every_ticks": 5}})  # fmt: skip
+
+
+def test_point_validation_drops_exactly_the_non_finite_rows():
+    """The one-pass finite test of the scan (a finite sum) and its fallback:
+    NaN, +inf and -inf rows dropped and counted; huge finite values whose sum
+    overflows kept."""
+    from tubeavoid.avoider import _points
+
+    rng = np.random.default_rng(4)
+    p = rng.normal(size=(500, 3))
+    p[[3, 40, 41], [0, 2, 1]] = [np.nan, np.inf, -np.inf]
+    kept, n_bad = _points(p)
+    assert n_bad == 3 and kept.shape == (497, 3) and np.all(np.isfinite(kept))
+    huge = np.full((4, 3), 1e308)
+    kept, n_bad = _points(huge)
+    assert n_bad == 0 and kept.shape == (4, 3)
+    kept, n_bad = _points(rng.normal(size=(50, 3)))
+    assert n_bad == 0 and kept.shape == (50, 3)
