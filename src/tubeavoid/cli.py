@@ -140,6 +140,12 @@ def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
         except ValueError as exc:
             raise UserError(f"--duration: {exc}") from None
     out_dir = make_out_dir(out)
+    from tubeavoid.reproduce.specs import RUN_SPECS
+    from tubeavoid.warmup import start_warmup
+
+    # On a fresh install, compile the guidance and tracking kernels on the
+    # second core while the first flight compiles perception (tubeavoid.warmup).
+    start_warmup(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)))
     with Progress(_reproduction_unit, quiet=quiet) as progress:
         report = run_reproduction(out_dir, duration_s=duration, log=click.echo,
                                   progress=progress)

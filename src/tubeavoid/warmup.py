@@ -1,0 +1,115 @@
+"""Compile (or load from numba's cache) the onboard kernels before they are needed.
+
+The perception, tracking and guidance kernels are compiled by numba on their
+first call and cached next to the sources (``cache=True``). On a fresh install
+the first scan therefore takes seconds: the compilation of every kernel it
+reaches. Afterwards each process still loads the cached machine code on first
+use (a fraction of a second).
+
+* :func:`warm_kernels` calls every kernel a law's pipeline uses, on a
+  synthetic encounter, so that a vehicle's process can pay that cost at boot
+  rather than on its first scan. The calls go through the public functions
+  (the guidance laws, then an :class:`~tubeavoid.avoider.Avoider` on a few
+  simulated scans), so they compile exactly the signatures a flight uses.
+* :func:`start_warmup` runs it in a second process, guidance first. A
+  single-threaded job on a fresh install (``tubeavoid demo``) compiles the
+  perception kernels for its first scan meanwhile, and finds the guidance and
+  tracking kernels in the cache when it reaches them: the two compilations
+  overlap on two cores. If the job gets there first it compiles them itself,
+  as without the warm-up; the results are the same either way (numba writes
+  a cache entry atomically, and a kernel's machine code does not depend on
+  which process compiled it).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["start_warmup", "warm_kernels"]
+
+
+def warm_kernels(algorithms: Sequence[str] = ("tube-safe",)) -> float:
+    """Run every compiled kernel of the laws' onboard pipelines once.
+
+    Parameters
+    ----------
+    algorithms : sequence of str
+        Registry names of the laws (``tube``, ``cone``, ``tube-safe``, ...).
+
+    Returns
+    -------
+    float
+        Wall time spent, s: the compilation on a cold cache, loading on a warm one.
+    """
+    from tubeavoid.avoider import Avoider
+    from tubeavoid.guidance.registry import get_law
+    from tubeavoid.params import AllParams, LidarParams
+    from tubeavoid.types import ObstacleEstimate
+    from tubeavoid.world import lidar_scan
+
+    t0 = time.perf_counter()
+    params = AllParams()
+    # 1. Guidance: two spheres on a collision course with a vehicle flying
+    # north at cruise (eq. 4 finds both), so that every law builds, ranks and
+    # checks candidates, and the candidate verdicts of the run logs.
+    r, v, goal = np.zeros(3), np.array([3.4, 0.0, 0.0]), np.array([30.0, 0.0, 0.0])
+    threats = [
+        ObstacleEstimate(np.array([12.0, 0.5, 0.0]), np.array([-1.0, 0.0, 0.0]), np.zeros(3), 3.0),
+        ObstacleEstimate(np.array([14.0, -4.0, 0.5]), np.array([0.0, 1.2, 0.0]), np.zeros(3), 2.5),
+    ]
+    for name in algorithms:
+        guide = get_law(name).bind(params)
+        if guide is None:
+            continue
+        decision = guide(r, v, goal, threats)
+        if decision.candidate_verdict is not None and decision.candidates is not None:
+            decision.candidate_verdict(np.arange(min(8, decision.candidates.shape[0])))
+    # 2. The pipeline: a sphere closing on the vehicle, seen by the LiDAR, so
+    # that ground segmentation, clustering, the sphere fits, association,
+    # the Kalman filters and guidance all run on real-looking scans.
+    lidar = LidarParams()
+    centre0, vel, radius = np.array([14.0, 0.3, 0.0]), np.array([-2.0, 0.0, 0.0]), 1.5
+    for name in algorithms:
+        av = Avoider(params, name)
+        for k in range(8):
+            t = 0.05 * k
+            pos = v * t
+            scan = lidar_scan(pos, (centre0 + vel * t)[None, :], np.array([radius]), lidar,
+                              time_s=t)  # fmt: skip
+            av.step(t, scan.points, pos, v, goal, pos)
+    return time.perf_counter() - t0
+
+
+def _warm(algorithms: tuple[str, ...]) -> None:
+    try:
+        warm_kernels(algorithms)
+    except Exception:  # noqa: BLE001 - best effort: the job compiles what is missing itself
+        pass
+
+
+def start_warmup(algorithms: Sequence[str] = ("tube-safe",)) -> multiprocessing.Process | None:
+    """Start :func:`warm_kernels` in a background process (daemon, spawned).
+
+    Parameters
+    ----------
+    algorithms : sequence of str
+        Registry names of the laws the job will fly.
+
+    Returns
+    -------
+    multiprocessing.Process or None
+        The started process (it ends by itself; a daemon, so it never keeps
+        the job alive), or None when no process could be started.
+    """
+    try:
+        proc = multiprocessing.get_context("spawn").Process(
+            target=_warm, args=(tuple(algorithms),), daemon=True, name="tubeavoid-warmup"
+        )
+        proc.start()
+    except (OSError, RuntimeError):
+        return None
+    return proc
