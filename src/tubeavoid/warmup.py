@@ -71,15 +71,18 @@ def warm_kernels(algorithms: Sequence[str] = ("tube-safe",)) -> float:
     # 2. The pipeline: a sphere closing on the vehicle, seen by the LiDAR, so
     # that ground segmentation, clustering, the sphere fits, association,
     # the Kalman filters and guidance all run on real-looking scans.
+    # Two spheres for 1.5 s: long enough for converged tracks (the reach test
+    # of association).
     lidar = LidarParams()
-    centre0, vel, radius = np.array([14.0, 0.3, 0.0]), np.array([-2.0, 0.0, 0.0]), 1.5
+    centres0 = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
+    vel = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
+    radii = np.array([1.5, 1.0])
     for name in algorithms:
         av = Avoider(params, name)
-        for k in range(8):
+        for k in range(30):
             t = 0.05 * k
             pos = v * t
-            scan = lidar_scan(pos, (centre0 + vel * t)[None, :], np.array([radius]), lidar,
-                              time_s=t)  # fmt: skip
+            scan = lidar_scan(pos, centres0 + vel * t, radii, lidar, time_s=t)
             av.step(t, scan.points, pos, v, goal, pos)
     return time.perf_counter() - t0
 
