@@ -14,7 +14,6 @@ import sys
 from typing import Any
 
 import click
-from click.utils import PacifyFlushWrapper
 
 from tubeavoid.cli_common import AlgorithmChoice, Progress, UserError, check_out, make_out_dir
 from tubeavoid.cli_view import html_option
@@ -189,6 +188,13 @@ def _register_campaign_commands() -> None:
 _register_campaign_commands()
 
 
+def _click_wrapped(stream: object) -> bool:
+    """Whether click has wrapped ``stream`` after a broken pipe (its
+    ``PacifyFlushWrapper``, ``_PacifyFlushWrapper`` since Click 8.2, where the
+    public name is a deprecated alias: recognised by name)."""
+    return type(stream).__name__.lstrip("_") == "PacifyFlushWrapper"
+
+
 def _reader_went_away() -> int:
     """The reader closed our stdout early (``tubeavoid scenarios | head -1``):
     not an error by shell convention. Point stdout at /dev/null so that the
@@ -201,7 +207,7 @@ def _reader_went_away() -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``tubeavoid`` command; returns the exit code."""
-    stdout_wrapped_before = isinstance(sys.stdout, PacifyFlushWrapper)
+    stdout_wrapped_before = _click_wrapped(sys.stdout)
     try:
         cli.main(args=argv, prog_name="tubeavoid", standalone_mode=False)
         # Flush here, not at interpreter exit, so that a reader that stopped
@@ -223,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         return _reader_went_away()
     except SystemExit:
         # click's own handling of EPIPE: it wraps stdout (in this call) and exits with 1.
-        if not stdout_wrapped_before and isinstance(sys.stdout, PacifyFlushWrapper):
+        if not stdout_wrapped_before and _click_wrapped(sys.stdout):
             return _reader_went_away()
         raise
     except Exception as exc:  # noqa: BLE001 - the one place that maps crashes
