@@ -122,6 +122,17 @@ def _no_ground(n: int) -> GroundSegmentation:
     return GroundSegmentation(np.zeros(n, dtype=bool), None, None, 0)
 
 
+@njit(cache=True, inline="always")
+def _height(x: float, y: float, z: float, n: np.ndarray, d: float) -> float:
+    """``n . (x, y, z) + d`` summed in one fixed order (every pass uses it, so
+    they agree bit for bit with each other and with the numpy formulation)."""
+    h = x * n[0]
+    h += y * n[1]
+    h += z * n[2]
+    h += d
+    return h
+
+
 @njit(cache=True)
 def _best_hypothesis(s: np.ndarray, normals: np.ndarray, offsets: np.ndarray, band: float,
                      weight: float) -> int:  # fmt: skip
@@ -130,13 +141,10 @@ def _best_hypothesis(s: np.ndarray, normals: np.ndarray, offsets: np.ndarray, ba
     ``band`` minus ``weight`` times those farther below; the first on ties."""
     best, arg = -np.inf, 0
     for k in range(normals.shape[0]):
-        n0, n1, n2, d = normals[k, 0], normals[k, 1], normals[k, 2], offsets[k]
+        n, d = normals[k], offsets[k]
         inl, below = 0, 0
         for i in range(s.shape[0]):
-            h = s[i, 0] * n0
-            h += s[i, 1] * n1
-            h += s[i, 2] * n2
-            h += d
+            h = _height(s[i, 0], s[i, 1], s[i, 2], n, d)
             if abs(h) <= band:
                 inl += 1
             elif h < -band:
@@ -155,10 +163,7 @@ def _band_points(r_t: np.ndarray, n: np.ndarray, d: float, width: float) -> np.n
     keep = np.empty(m, dtype=np.int64)
     k = 0
     for i in range(m):
-        h = r_t[0, i] * n[0]
-        h += r_t[1, i] * n[1]
-        h += r_t[2, i] * n[2]
-        h += d
+        h = _height(r_t[0, i], r_t[1, i], r_t[2, i], n, d)
         if abs(h) <= width:
             keep[k] = i
             k += 1
@@ -180,10 +185,7 @@ def _ground_mask(p: np.ndarray, n: np.ndarray, d: float, h_max: float, o: np.nda
     inliers, below = 0, 0
     ray = o.shape[0] == 3
     for i in range(p.shape[0]):
-        h = p[i, 0] * n[0]
-        h += p[i, 1] * n[1]
-        h += p[i, 2] * n[2]
-        h += d
+        h = _height(p[i, 0], p[i, 1], p[i, 2], n, d)
         if abs(h) <= h_max:
             inliers += 1
         elif h < -h_max:
