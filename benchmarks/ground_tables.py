@@ -4,9 +4,10 @@ Run: ``python benchmarks/ground_tables.py GROUND_FOLDER BASE_FOLDER [BASE_FOLDER
 [--subset all|clear|reach]``.
 
 ``GROUND_FOLDER`` is a campaign flown with ``--ground-z`` (issue 17); the base
-folders are campaigns of the same seed and sensing without it (more
-encounters are allowed: only those of the ground folder are read; an
-algorithm present in several base folders must have identical rows there).
+folders are campaigns of the same seed and sensing without it, merged as
+``safety_tables.py`` merges folders (the same encounters in each, identical
+rows for an algorithm in several); they may hold more encounters than the
+ground folder, whose encounters alone are compared.
 The ground option changes nothing else in an encounter, but the generator
 does not check the encounters' spheres against the ground, so in many a
 sphere reaches into it (a ``vertical`` one from below rises out of it). The
@@ -32,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from safety_tables import _ORDER, _pct  # noqa: E402
+from safety_tables import _ORDER, _pct, merged_rows  # noqa: E402
 from tubeavoid.campaign.results import read_results  # noqa: E402
 from tubeavoid.campaign.stats import summarize  # noqa: E402
 from tubeavoid.scenario import load_scenario  # noqa: E402
@@ -59,20 +60,6 @@ def sphere_reaches_ground(folder: Path, rows: list[dict]) -> dict[str, bool]:
     return out
 
 
-def _base_rows(folders: list[Path], ids: set[str]) -> list[dict]:
-    seen: dict[tuple[str, str], dict] = {}
-    for folder in folders:
-        for r in read_results(folder / "results.csv"):
-            if r["encounter_id"] not in ids:
-                continue
-            key = (r["encounter_id"], r["algorithm"])
-            same = {k: v for k, v in r.items() if k != "wall_time_s"}
-            if key in seen and seen[key] != same:
-                sys.exit(f"{folder}: row {key} differs from an earlier folder's")
-            seen[key] = same
-    return list(seen.values())
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("ground", type=Path)
@@ -83,7 +70,7 @@ def main() -> None:
     reach = sphere_reaches_ground(args.ground, g_all)
     ids = {i for i, hit in reach.items() if args.subset == "all" or hit == (args.subset == "reach")}
     g = [r for r in g_all if r["encounter_id"] in ids]
-    base = _base_rows(args.base, ids)
+    base = [r for r in merged_rows(args.base) if r["encounter_id"] in ids]
     algs = [a for a in _ORDER if any(r["algorithm"] == a for r in g)
             and any(r["algorithm"] == a for r in base)]  # fmt: skip
     sg, sb = summarize(g, algorithms=algs), summarize(base, algorithms=algs)
