@@ -68,11 +68,11 @@ def warm_kernels(algorithms: Sequence[str] = ("tube-safe",)) -> float:
         decision = guide(r, v, goal, threats)
         if decision.candidate_verdict is not None and decision.candidates is not None:
             decision.candidate_verdict(np.arange(min(8, decision.candidates.shape[0])))
-    # 2. The pipeline: a sphere closing on the vehicle, seen by the LiDAR, so
-    # that ground segmentation, clustering, the sphere fits, association,
-    # the Kalman filters and guidance all run on real-looking scans.
-    # Two spheres for 1.5 s: long enough for converged tracks (the reach test
-    # of association).
+    # 2. The pipeline: two spheres closing on the vehicle for 1.5 s, seen by
+    # the LiDAR, so that ground segmentation, clustering, the sphere fits,
+    # association, the Kalman filters and guidance run on real-looking scans.
+    # (Association's reach test and shared-cluster split need converged tracks
+    # touching a cluster; they are not reached here and compile on first use.)
     lidar = LidarParams()
     centres0 = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
     vel = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])

@@ -71,9 +71,10 @@ _BLOCK = 256
 
 _TURN_PROBE_STRIDE = 4
 """The selection's walk visits every 4th sample of a candidate's turning flight
-(0.2 s at the 0.05 s step) before the rest: a flight that enters an r_s is
-then usually rejected after a quarter of the samples. Verdicts, and the
-clearance of the chosen candidate, do not depend on it."""
+(0.2 s at the 0.05 s step), against the candidate's own obstacle, before the
+rest, and checks the turn before the exact straight check: a flight that
+enters an r_s is then usually rejected after a fraction of the work.
+Verdicts, and the clearance of the chosen candidate, do not depend on it."""
 
 
 def unit_rows(x: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
