@@ -157,26 +157,32 @@ def _turn_checker(r, v, cand, obstacles, accel, delay):
     )
 
 
-def _integrated_clearance(r, v, p, obstacles, accel, delay, dt=1e-4):
-    """The turn model flown by explicit integration: v held for ``delay``, then
-    velocity moved at ``accel`` towards ``SPEED * unit(p - r)``; clearance to
-    static spheres until the straight time plus delay plus half the turn."""
-    w = (p - r) * (SPEED / np.linalg.norm(p - r))
-    dv = w - v
-    turn = np.linalg.norm(dv) / accel
-    horizon = np.linalg.norm(p - r) / SPEED + delay + 0.5 * turn
-    x, vel, t, best = r.astype(float).copy(), v.astype(float).copy(), 0.0, np.inf
-    while t < horizon:
-        if t >= delay:
+def _fly_turn(r, v, w, accel, delay, dt, n_steps):
+    """The turn model by explicit integration: v held for ``delay``, then the
+    velocity moved at ``accel`` towards ``w``. Yields (time, position) after
+    each of ``n_steps`` steps of ``dt``."""
+    x, vel = r.astype(float).copy(), v.astype(float).copy()
+    for k in range(n_steps):
+        if k * dt >= delay:
             gap = w - vel
             n = np.linalg.norm(gap)
             if n > 0.0:
                 vel = vel + gap * min(1.0, accel * dt / n)
         x = x + vel * dt
-        t += dt
-        for o in obstacles:
-            best = min(best, np.linalg.norm(x - o.position) - o.radius)
-    return best
+        yield (k + 1) * dt, x
+
+
+def _integrated_clearance(r, v, p, obstacles, accel, delay, dt=1e-4):
+    """Clearance to static spheres of the integrated turn towards
+    ``SPEED * unit(p - r)``, until the straight time plus delay plus half the turn."""
+    w = (p - r) * (SPEED / np.linalg.norm(p - r))
+    turn = np.linalg.norm(w - v) / accel
+    horizon = np.linalg.norm(p - r) / SPEED + delay + 0.5 * turn
+    return min(
+        np.linalg.norm(x - o.position) - o.radius
+        for _, x in _fly_turn(r, v, w, accel, delay, dt, math.ceil(horizon / dt))
+        for o in obstacles
+    )
 
 
 def test_turn_check_follows_the_turning_flight_and_rejects_a_cut_corner():
@@ -233,19 +239,11 @@ def test_turn_check_steers_tube_safe_away_from_a_candidate_it_cannot_fly():
 
 def _ramp_min_clearance(r, v, u, P, V, R, accel, delay, t0, t1, dt=1e-3):
     """Least clearance over [t0, t1] of the turn onto ``u * SPEED``, integrated."""
-    w = u * SPEED
-    x, vel, best = r.astype(float).copy(), v.astype(float).copy(), np.inf
-    for k in range(int(round(t1 / dt))):
-        t = k * dt
-        if t >= delay:
-            gap = w - vel
-            n = np.linalg.norm(gap)
-            if n > 0.0:
-                vel = vel + gap * min(1.0, accel * dt / n)
-        x = x + vel * dt
-        if t + dt >= t0 - 1e-12:
-            best = min(best, float(np.min(np.linalg.norm(x - (P + (t + dt) * V), axis=1) - R)))
-    return best
+    return min(
+        float(np.min(np.linalg.norm(x - (P + t * V), axis=1) - R))
+        for t, x in _fly_turn(r, v, u * SPEED, accel, delay, dt, int(round(t1 / dt)))
+        if t >= t0 - 1e-12
+    )
 
 
 def test_escape_with_the_turn_model_picks_an_exit_the_vehicle_can_fly():
