@@ -9,7 +9,8 @@ stages, each a plain call on named data::
                       ground split, clusters, bounding spheres, static parts
       -> tracking     tubeavoid.tracking.TrackManager    CL1..CL6, Kalman filters
       -> prediction   estimates_at                       usable tracks at the decision time (eq. 2)
-                      + static parts                     zero velocity, from the latest scan
+                      + static parts                     at rest, or the velocity of their
+                                                         moving structure (StructureMotion)
       -> guidance     tubeavoid.guidance.registry        tube | cone | ... | none
       -> setpoint     setpoint_for                       aiming point, or the goal
       -> floor        tubeavoid.guidance.floor           never below the ground + margin
@@ -18,11 +19,15 @@ The scene (issue 17): the ground is segmented from each scan's points and
 leaves the clustering; its plane is the floor of the setpoint. Clusters that
 are static structure (poles, walls: no sphere fits them and they are larger
 than ``StructureParams.max_part_radius_m``) are cut into parts of bounded
-radius, and every part is given to guidance as a sphere at rest (zero
-velocity and acceleration) from the latest delivered scan, without a
-Kalman filter: a part's centre moves from scan to scan as the visible surface
-changes with the vehicle's motion, which a filter would read as obstacle
-motion, and a structure needs no convergence period before it is avoided.
+radius, and every part is given to guidance as a sphere from the latest
+delivered scan, without a Kalman filter: a part's centre moves from scan to
+scan as the visible surface changes with the vehicle's motion, which a filter
+would read as obstacle motion, and a structure needs no convergence period
+before it is avoided. A part is at rest (zero velocity and acceleration)
+unless its cluster is seen to move: each structure cluster is registered
+onto the structure of the scan 0.5 s earlier
+(:class:`tubeavoid.tracking.structure.StructureMotion`), and the parts of a
+cluster that moved carry its velocity.
 Static parts carry ids from :data:`STATIC_ID_BASE` up (per scan). Scans
 without ground returns and without structure run exactly the paper's
 pipeline.
@@ -59,6 +64,7 @@ from tubeavoid.params import AllParams
 from tubeavoid.perception.ground import GroundSegmentation
 from tubeavoid.perception.pipeline import PerceptionOutput, perceive_scene
 from tubeavoid.tracking.manager import TrackManager
+from tubeavoid.tracking.structure import StructureMotion
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate, TrackerOutput
 
 __all__ = [
@@ -112,6 +118,9 @@ class AvoiderOutput:
         law's first decision avoided downwards below the floor, the decision
         was taken again with the floor as a sphere at rest below the vehicle
         (id :data:`FLOOR_ID` among the estimates).
+    static_velocities : ndarray, shape (n_parts, 3), or None
+        Velocity of each static part, NED, m/s (zero: at rest), as given to
+        guidance; None before the first scan.
     """
 
     setpoint: np.ndarray
@@ -125,6 +134,7 @@ class AvoiderOutput:
     ground: GroundSegmentation | None = None
     static: PerceptionOutput | None = None
     floor_applied: bool = False
+    static_velocities: np.ndarray | None = None
 
 
 def estimates_at(
@@ -233,6 +243,9 @@ class Avoider:
         """Forget every track and the time history: the next step starts over."""
         p = self._pipeline
         self._tracker = TrackManager(p.tracking, sensor_range_m=p.sensor.range_m)
+        self._motion = StructureMotion(p.structure, p.sensor.azimuth_resolution_deg,
+                                       p.sensor.elevation_resolution_deg)
+        self._static_velocities: np.ndarray | None = None
         self._latest: TrackerOutput | None = None
         self._last_time: float | None = None
         self._last_scan_time: float | None = None
@@ -304,14 +317,22 @@ class Avoider:
             scene = perceive_scene(pts, pp.tracking, origin, pp.ground, pp.structure)
             self._latest = self._tracker.update(ts, scene.moving, origin)
             self._ground, self._static = scene.ground, scene.static
+            moved = self._motion.update(ts, scene.structure, pts, origin)
+            self._static_velocities = moved[list(scene.part_structure)].reshape(-1, 3)
             self._last_scan_time = ts
             self._last_observed = t
         self._last_time = t
         estimates, ids = estimates_at(self._latest, t)
         if self._static is not None and self._static.spheres:
             zero = np.zeros(3)
+            ahead = t - self._last_scan_time
             for k, sph in enumerate(self._static.spheres):
-                estimates.append(ObstacleEstimate(sph.center, zero, zero, float(sph.radius)))
+                v = self._static_velocities[k]
+                if v.any():  # a moving structure: its part flies on at the cluster's velocity
+                    estimates.append(ObstacleEstimate(sph.center + v * ahead, v.copy(), zero,
+                                                      float(sph.radius)))
+                else:
+                    estimates.append(ObstacleEstimate(sph.center, zero, zero, float(sph.radius)))
                 ids.append(STATIC_ID_BASE + k)
         decision = None if self._guide is None else self._guide(pos, vel, goal_v, estimates)
         setpoint = setpoint_for(decision, goal_v)
@@ -350,4 +371,5 @@ class Avoider:
             ground=self._ground,
             static=self._static,
             floor_applied=floor_applied,
+            static_velocities=self._static_velocities,
         )

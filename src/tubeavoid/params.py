@@ -1017,10 +1017,68 @@ class StructureParams:
     is thin, m: a wall seen from one side (range noise, 0.02 m) or a pole
     (the visible half of a 0.3 m trunk: about 0.1 m). Two merged sphere caps
     are a metre or more thick."""
+    track_motion: bool = True
+    """Register each structure cluster onto the structure of the scan
+    ``motion_lag_s`` earlier and give its parts the measured velocity when it
+    moves (:class:`tubeavoid.tracking.structure.StructureMotion`); false:
+    every structure part is at rest, whatever it does."""
+    motion_lag_s: float = 0.5
+    """Time between the two registered scans, s: a structure moving at
+    ``motion_min_speed_mps`` shifts 0.5 m in it, several voxels, while a
+    longer lag delays the first velocity."""
+    motion_voxel_m: float = 0.2
+    """Voxel edge of the registration's point sets, m: bounds its cost on a
+    wall of tens of thousands of returns (a few hundred voxels per part)."""
+    motion_min_speed_mps: float = 1.0
+    """Registered speed from which a structure cluster moves, m/s; below it
+    the cluster is at rest. Static structure of the urban scans registers
+    far below this (docs/SCENES.md), and the campaign's obstacles move at
+    1-6 m/s."""
+    motion_max_speed_mps: float = 10.0
+    """Fastest structure the registration pairs points for, m/s: pairs may be
+    this speed times the lag (plus two voxels) apart."""
+    motion_trim: float = 1.0
+    """Fraction of the closest point pairs each registration step uses (1:
+    all pairs within reach). Trimming drops surface that came into view
+    since the earlier scan, but it also drops a lorry's front face, the only
+    face that shows its motion along its length when its side is in view
+    (measured: a 10 m lorry at 4 m/s registered at rest with 0.7); false
+    motion of static structure is left to the free-space test."""
+    motion_free_fraction: float = 0.02
+    """A registered motion counts only when at least this fraction of the
+    cluster's voxels (of those with an earlier return in their direction)
+    stand where the earlier scan saw through: a lorry's front and the strip
+    of side it drove into (3.9-10 % for a lorry driving along its length,
+    100 % for a face driving at the sensor). A wall whose visible end moves
+    at the range limit or behind an occluder registers as motion but stands
+    where the earlier rays ended on it (0 % on the urban encounters measured,
+    docs/SCENES.md)."""
+    motion_min_free_voxels: int = 10
+    """Fewest voxels in the earlier free space for a motion to count (with
+    ``motion_free_fraction``): one or two voxels of a 60-voxel wall top seen
+    from above stood in "free space" on an urban encounter (range noise at
+    the edge of the top), a lorry's front gives tens to hundreds."""
+    motion_free_tolerance_m: float = 0.5
+    """Range beyond a point from which an earlier ray passed through it, m:
+    above the range change of a half-bin offset at 60 degrees incidence
+    (0.3 m at 20 m) and the range noise."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             raise ValueError("StructureParams.enabled must be true or false")
+        if not isinstance(self.track_motion, bool):
+            raise ValueError("StructureParams.track_motion must be true or false")
+        _check_int(self, "motion_min_free_voxels")
+        if self.motion_min_free_voxels < 1:
+            raise ValueError("StructureParams.motion_min_free_voxels must be >= 1, got "
+                             f"{self.motion_min_free_voxels!r}")
         _check_ranges(self, {"max_part_radius_m": (0.05, 100.0, False),
                              "ground_contact_m": (0.0, 100.0, True),
-                             "thin_std_m": (0.0, 100.0, True)})
+                             "thin_std_m": (0.0, 100.0, True),
+                             "motion_lag_s": (0.0, 10.0, False),
+                             "motion_voxel_m": (0.01, 10.0, True),
+                             "motion_min_speed_mps": (0.0, 100.0, False),
+                             "motion_max_speed_mps": (0.0, 100.0, False),
+                             "motion_trim": (0.0, 1.0, False),
+                             "motion_free_fraction": (0.0, 1.0, True),
+                             "motion_free_tolerance_m": (0.0, 100.0, True)})

@@ -31,6 +31,8 @@ and optionally overrides any parameter of :mod:`tubeavoid.params`::
     center = [25.0, -6.0, 0.0]
     size = [4.0, 0.5, 10.0]          # m, along x, y, z before yaw
     yaw_deg = 30.0
+    velocity = [0.0, 2.0, 0.0]       # optional: a moving box (a lorry), NED, m/s;
+                                     # center is then its centre at t = 0
 
 Every error names the offending key (``obstacles[0].radius: must be positive``);
 an unknown key's error suggests the closest valid one. Inputs beyond the
@@ -424,9 +426,10 @@ def _static(table: Any, prefix: str) -> Cylinder | Box:
         )
     _check_keys(table, {"type", *STATIC_KEYS[kind]}, prefix)
     for key in STATIC_KEYS[kind]:
-        if key in ("base", "center", "size"):
+        if key in ("base", "center", "size", "velocity"):
             if key in table:
-                limit = MAX_STATIC_SIZE_M if key == "size" else MAX_POSITION_M
+                limit = {"size": MAX_STATIC_SIZE_M, "velocity": MAX_OBSTACLE_SPEED_MPS}.get(
+                    key, MAX_POSITION_M)
                 _vector(table, key, prefix, required=False, limit=limit)
         elif key in table:
             _as_float(table[key], prefix + key)
@@ -764,6 +767,8 @@ def scenario_to_toml(scenario: Scenario) -> str:
         elif isinstance(prim, Box):
             lines += ["", "[[static]]", 'type = "box"', f"center = {_toml_vec(prim.center)}",
                       f"size = {_toml_vec(prim.size)}", f"yaw_deg = {prim.yaw_deg!r}"]
+            if prim.moves:
+                lines.append(f"velocity = {_toml_vec(prim.velocity)}")
     for obs in scenario.obstacles:
         lines += [
             "",

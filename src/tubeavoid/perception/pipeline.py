@@ -43,7 +43,7 @@ from tubeavoid.perception.bounding import (
 )
 from tubeavoid.perception.clustering import cluster_points
 from tubeavoid.perception.ground import GroundSegmentation, segment_ground
-from tubeavoid.perception.split import split_cluster
+from tubeavoid.perception.split import split_cluster, voxel_centroids
 
 __all__ = ["PerceptionOutput", "SceneOutput", "bound_point_sets", "perceive", "perceive_scene"]
 
@@ -194,11 +194,18 @@ class SceneOutput:
         points, the centroid of the part's voxel centroids) with r_s =
         farthest point plus the safety margin, at most ``max_part_radius_m``
         plus the margin.
+    structure : tuple of ndarray, shape (N_k, 3)
+        The whole structure clusters (NED, m) that the parts were cut from,
+        in the order of their parts.
+    part_structure : tuple of int
+        Index into ``structure`` of each part of ``static``.
     """
 
     ground: GroundSegmentation | None
     moving: PerceptionOutput
     static: PerceptionOutput
+    structure: tuple[np.ndarray, ...] = ()
+    part_structure: tuple[int, ...] = ()
 
     @property
     def floor_found(self) -> bool:
@@ -233,13 +240,7 @@ def _split_structure(
         parts = split_cluster(cluster, max_radius_m, min_points)
         return [(cluster[i], cluster[i].mean(axis=0)) for i in parts]
     v = _SPLIT_VOXEL_M
-    cells = np.floor((cluster - cluster.min(axis=0)) / v).astype(np.int64)
-    span = cells.max(axis=0) + 1
-    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    reps = np.column_stack(
-        [np.bincount(inverse, weights=cluster[:, k]) for k in range(3)]
-    ) / counts[:, None]
+    reps, inverse, counts = voxel_centroids(cluster, v)
     # |p - c| <= |p - rep| + |rep - c| <= sqrt(3) v + (max_radius - sqrt(3) v),
     # with c the part's centroid of voxel centroids.
     inner = max(max_radius_m - np.sqrt(3.0) * v, 0.5 * max_radius_m)
@@ -317,13 +318,15 @@ def perceive_scene(
     if not structure_idx:
         return SceneOutput(seg, out, empty)
     min_pts = max(p.min_cluster_points, 1)
-    parts, part_spheres = [], []
-    for k in structure_idx:
+    parts, part_spheres, part_structure = [], [], []
+    for j, k in enumerate(structure_idx):
         for q, centre in _split_structure(out.clusters[k], limit, min_pts):
             parts.append(q)
             part_spheres.append(_part_sphere(q, centre, p.safety_margin_m))
+            part_structure.append(j)
     keep = [k for k in range(out.n_clusters) if k not in set(structure_idx)]
     moving = PerceptionOutput(
         tuple(out.spheres[k] for k in keep), tuple(out.clusters[k] for k in keep)
     )
-    return SceneOutput(seg, moving, PerceptionOutput(tuple(part_spheres), tuple(parts)))
+    return SceneOutput(seg, moving, PerceptionOutput(tuple(part_spheres), tuple(parts)),
+                       tuple(out.clusters[k] for k in structure_idx), tuple(part_structure))

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["part_radii", "split_cluster"]
+__all__ = ["part_radii", "split_cluster", "voxel_centroids"]
 
 
 def _radius(p: np.ndarray) -> float:
@@ -101,3 +101,32 @@ def part_radii(points: np.ndarray, parts: list[np.ndarray]) -> np.ndarray:
     """
     p = np.asarray(points, dtype=float)
     return np.array([_radius(p[i]) for i in parts])
+
+
+def voxel_centroids(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centroids of the occupied cubic voxels of a point set.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        Points, NED world frame, m (N >= 1).
+    voxel_m : float
+        Voxel edge, m (> 0); the grid starts at the points' minimum corner.
+
+    Returns
+    -------
+    reps : ndarray, shape (M, 3)
+        Centroid of each occupied voxel, NED, m, in ascending voxel key order.
+    inverse : ndarray, shape (N,)
+        Voxel (row of ``reps``) of each point.
+    counts : ndarray, shape (M,)
+        Points per voxel.
+    """
+    cells = np.floor((points - points.min(axis=0)) / voxel_m).astype(np.int64)
+    span = cells.max(axis=0) + 1
+    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    reps = np.column_stack(
+        [np.bincount(inverse, weights=points[:, k]) for k in range(3)]
+    ) / counts[:, None]
+    return reps, inverse, counts

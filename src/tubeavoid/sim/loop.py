@@ -36,7 +36,7 @@ from tubeavoid.sim.result import RunResult
 from tubeavoid.types import GuidanceDecision, Scan
 from tubeavoid.vehicle.model import Hexacopter
 from tubeavoid.world.lidar import lidar_scan
-from tubeavoid.world.static import static_separation
+from tubeavoid.world.static import Box, static_separation
 
 __all__ = ["ALGORITHMS", "CANDIDATES_PER_DECISION", "candidate_rows", "simulate"]
 
@@ -120,6 +120,9 @@ def simulate(
     # part of the true separation; None keeps the spheres-only code paths.
     statics = tuple(scenario.statics) or None
     static_rows: list[float] = []
+    # A moving box (a lorry) is placed anew at every tick.
+    moving_statics = statics is not None and any(isinstance(s, Box) and s.moves for s in statics)
+    statics_t = statics
 
     # Obstacle truth does not depend on the vehicle: computed a block of ticks
     # at a time, so memory follows the simulated time, not duration_s.
@@ -155,6 +158,8 @@ def simulate(
         t = k * dt
         px, py, pz = xl[0], xl[1], xl[2]
         state_rows.append(xl)
+        if moving_statics:
+            statics_t = tuple(s.at(t) if isinstance(s, Box) else s for s in statics)
 
         if n_obs:
             if n_obs <= _FEW_OBSTACLES:
@@ -174,11 +179,11 @@ def simulate(
                 desired_rows.append(desired)
                 att_rows.append(att_cmd)
                 if statics is not None:
-                    static_rows.append(static_separation((px, py, pz), statics))
+                    static_rows.append(static_separation((px, py, pz), statics_t))
                 break
         if statics is not None:
             # True geometry: distance to the plane, cylinder or box surface.
-            sep_static = static_separation((px, py, pz), statics)
+            sep_static = static_separation((px, py, pz), statics_t)
             static_rows.append(sep_static)
             if sep_static < body_r:
                 outcome, t_collision = "collision", t
@@ -197,7 +202,7 @@ def simulate(
             vel = np.array(xl[3:6])
             scan_rng = rng if noisy else None
             scan = lidar_scan(
-                pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng, statics=statics
+                pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng, statics=statics_t
             )
             counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
             lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob

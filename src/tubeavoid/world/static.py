@@ -363,11 +363,16 @@ class Box:
     yaw_deg : float
         Rotation about +z (down), degrees: the box's x axis points
         ``(cos yaw, sin yaw, 0)`` (from north towards east).
+    velocity : array_like, shape (3,)
+        Constant velocity, NED, m/s (default at rest): a lorry or a bus on
+        the road. ``center`` is then the centre at t = 0, and :meth:`at`
+        gives the box at a later time.
     """
 
     center: tuple[float, float, float]
     size: tuple[float, float, float]
     yaw_deg: float = 0.0
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         cls = type(self).__name__
@@ -380,6 +385,19 @@ class Box:
         if not -360.0 <= yaw <= 360.0:
             raise ValueError(f"{cls}.yaw_deg must be in [-360, 360], got {self.yaw_deg!r}")
         object.__setattr__(self, "yaw_deg", yaw)
+        object.__setattr__(self, "velocity", _triple(self.velocity, "velocity", cls))
+
+    @property
+    def moves(self) -> bool:
+        """The box has a non-zero velocity."""
+        return any(v != 0.0 for v in self.velocity)
+
+    def at(self, time_s: float) -> Box:
+        """The box at ``time_s`` (s): its centre moved by ``velocity * time_s``; itself when at rest."""
+        if not self.moves:
+            return self
+        c = tuple(c + v * time_s for c, v in zip(self.center, self.velocity, strict=True))
+        return Box(c, self.size, self.yaw_deg, self.velocity)
 
     @property
     def z_range(self) -> tuple[float, float]:
@@ -550,7 +568,7 @@ def static_separation(position: np.ndarray, statics: Sequence[StaticPrimitive]) 
 GROUND_KEYS = ("ground_z_m", "ground_slope_deg", "ground_slope_azimuth_deg")
 STATIC_KEYS = {
     "cylinder": ("base", "radius", "height"),
-    "box": ("center", "size", "yaw_deg"),
+    "box": ("center", "size", "yaw_deg", "velocity"),
 }
 _STATIC_REQUIRED = {"cylinder": ("base", "radius", "height"), "box": ("center", "size")}
 _STATIC_CLASS = {"cylinder": Cylinder, "box": Box}
@@ -600,7 +618,8 @@ def static_from_table(table: Mapping[str, Any], prefix: str = "static[0].") -> C
 
     ``type = "cylinder"`` with ``base`` (NED, m), ``radius`` and ``height``
     (m); ``type = "box"`` with ``center`` (NED, m), ``size`` (m, along x, y, z
-    before yaw) and optional ``yaw_deg``. Unknown or missing keys are errors.
+    before yaw), optional ``yaw_deg`` and optional ``velocity`` (NED, m/s: a
+    moving box, ``center`` at t = 0). Unknown or missing keys are errors.
 
     Raises
     ------
