@@ -178,7 +178,8 @@ def test_avoider_gives_the_parts_of_a_moving_lorry_its_velocity():
         scan = lidar_scan(origin, np.zeros((0, 3)), np.zeros(0), NOISY, time_s=t, rng=rng,
                           statics=[GroundPlane(4.0), lorry.at(t)])
         out = av.step(t + 0.02, scan.points, origin, np.zeros(3), goal, scan_time_s=t)
-    parts = [(e, i) for e, i in zip(out.estimates, out.track_ids, strict=True) if i >= STATIC_ID_BASE]
+    parts = [(e, i) for e, i in zip(out.estimates, out.track_ids, strict=True)
+             if i >= STATIC_ID_BASE]
     assert len(parts) == len(out.static.spheres) >= 3
     for (est, _), sph in zip(parts, out.static.spheres, strict=True):
         np.testing.assert_allclose(est.velocity, [0.0, 4.0, 0.0], atol=0.15)
@@ -249,7 +250,8 @@ def test_the_separation_is_to_the_moved_lorry_and_it_can_run_the_vehicle_down(tm
     times = r.t[:n]
     pos = r.state[:n, :3]
     truth = np.array([min(float(lorry.at(t).signed_distance(p)[0]),
-                          float(ground.signed_distance(p)[0])) for t, p in zip(times, pos, strict=True)])
+                          float(ground.signed_distance(p)[0]))
+                      for t, p in zip(times, pos, strict=True)])
     np.testing.assert_allclose(r.static_separation, truth, atol=1e-9)
     assert truth[-1] < 0.4 <= truth[-2]
     assert s["collision_time_s"] == pytest.approx(times[-1])

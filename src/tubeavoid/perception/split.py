@@ -103,7 +103,9 @@ def part_radii(points: np.ndarray, parts: list[np.ndarray]) -> np.ndarray:
     return np.array([_radius(p[i]) for i in parts])
 
 
-def voxel_centroids(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def voxel_centroids(
+    points: np.ndarray, voxel_m: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centroids of the occupied cubic voxels of a point set.
 
     Parameters

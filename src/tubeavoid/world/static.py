@@ -393,7 +393,7 @@ class Box:
         return any(v != 0.0 for v in self.velocity)
 
     def at(self, time_s: float) -> Box:
-        """The box at ``time_s`` (s): its centre moved by ``velocity * time_s``; itself when at rest."""
+        """The box at ``time_s`` (s): centre moved by ``velocity * time_s``; itself at rest."""
         if not self.moves:
             return self
         c = tuple(c + v * time_s for c, v in zip(self.center, self.velocity, strict=True))
