@@ -198,10 +198,11 @@ def seen_through(points: np.ndarray, earlier: _Scan, az_res_deg: float, el_res_d
     """How many of ``points`` lay in free space on an earlier scan.
 
     A point was in free space when the earlier scan's nearest return in its
-    direction (seen from the earlier sensor origin, binned at the sensor's
-    resolution) lies more than ``tolerance_m`` beyond it: a ray passed
-    through where the point is now. A direction without an earlier return
-    (beyond range, or hidden) tells nothing.
+    direction and the 8 directions around it (seen from the earlier sensor
+    origin, binned at the sensor's resolution) lies more than
+    ``tolerance_m`` beyond it: rays passed through where the point is now.
+    A direction without an earlier return (beyond range, or hidden) tells
+    nothing.
 
     Parameters
     ----------
@@ -224,9 +225,22 @@ def seen_through(points: np.ndarray, earlier: _Scan, az_res_deg: float, el_res_d
         return 0, 0
     bins, near = earlier.ranges(az_res_deg, el_res_deg)
     r, b = _bins(points - earlier.origin, az_res_deg, el_res_deg)
+    n_az = int(math.ceil(360.0 / az_res_deg))
     j = np.minimum(np.searchsorted(bins, b), bins.size - 1)
     known = bins[j] == b
-    free = known & (near[j] > r + tolerance_m)
+    # The nearest earlier return over the bin and its 8 neighbours: a ray of
+    # the next bin that passed just beside a pole's silhouette is no evidence
+    # (measured: 16 of 140 voxels of a static pole "free" on one bin only).
+    nearest = np.where(known, near[j], np.inf)
+    for d_el in (-1, 0, 1):
+        for d_az in (-1, 0, 1):
+            if d_el == 0 and d_az == 0:
+                continue
+            q = b + d_el * n_az + d_az
+            jq = np.minimum(np.searchsorted(bins, q), bins.size - 1)
+            hit = bins[jq] == q
+            nearest = np.where(hit, np.minimum(nearest, near[jq]), nearest)
+    free = known & (nearest > r + tolerance_m)
     return int(np.count_nonzero(free)), int(np.count_nonzero(known))
 
 
