@@ -6,7 +6,8 @@ Run: ``python benchmarks/bench_scan.py [--repeat 5] [--save F | --load F] [--no-
    ``tube`` and ``tube-safe``, and Sim II once flown straight (``none``: the
    vehicle meets the obstacle, up to ~45k returns at contact). With ground
    returns (issue 17), ``tube-safe`` flies Sim II over a flat ground 5 m below
-   and the first urban campaign encounter (``FLIGHTS``). Every call of
+   the start, the first urban campaign encounter and a lorry driving across
+   the path (``benchmarks/lorry.toml``: structure motion) (``FLIGHTS``). Every call of
    :meth:`tubeavoid.avoider.Avoider.step` is captured with its arguments (the
    scan's points, the vehicle state, the goal, the sensor origin and scan
    time) and the setpoint the simulator flew. ``--save F`` writes the
@@ -69,6 +70,7 @@ from tubeavoid.campaign.config import GeneratorConfig
 from tubeavoid.campaign.generator import generate_encounters
 from tubeavoid.scenario import Scenario, load_scenario
 from tubeavoid.sim import simulate
+from tubeavoid.tracking.structure import StructureMotion
 from tubeavoid.world import GroundPlane
 
 FLIGHTS = (
@@ -79,12 +81,14 @@ FLIGHTS = (
     ("sim2", "none"),
     ("sim2-ground", "tube-safe"),
     ("urban-0", "tube-safe"),
+    ("lorry", "tube-safe"),
 )
 """Recordings: the packaged scenarios, Sim II over a flat ground 5 m below the
 start (``sim2-ground``, issue 17: ground returns in every scan) and encounter 0
 of the urban campaign class (seed 2026: ground 3.4 m below, two poles, a wall
-and a building, one moving sphere)."""
-STAGES = ("ground", "cluster", "fits", "split", "assoc", "guide")
+and a building, one moving sphere), and a 10 m lorry driving across the path
+at 4 m/s (``benchmarks/lorry.toml``: its motion is registered every scan)."""
+STAGES = ("ground", "cluster", "fits", "split", "motion", "assoc", "guide")
 GOAL_STRAIGHT_MAX_MS = 10.0
 GOAL_CLOSED_P99_MS = 3.0
 
@@ -101,6 +105,8 @@ def _scenario(name: str) -> Scenario:
     if name == "urban-0":
         cfg = GeneratorConfig(classes=("urban",))
         return generate_encounters(1, 2026, cfg)[0].scenario()
+    if name == "lorry":
+        return load_scenario(str(Path(__file__).parent / "lorry.toml"))
     return load_scenario(name)
 
 
@@ -170,6 +176,7 @@ class _Stages:
         self._wrap(pipeline_mod, "cluster_points", "cluster")
         self._wrap(pipeline_mod, "_grouped_spheres", "fits")
         self._wrap(manager_mod, "associate", "assoc")
+        self._wrap(StructureMotion, "update", "motion")
         return self
 
     def __exit__(self, *exc) -> None:

@@ -1026,9 +1026,9 @@ class StructureParams:
     """Time between the two registered scans, s: a structure moving at
     ``motion_min_speed_mps`` shifts 0.5 m in it, several voxels, while a
     longer lag delays the first velocity."""
-    motion_voxel_m: float = 0.2
+    motion_voxel_m: float = 0.3
     """Voxel edge of the registration's point sets, m: bounds its cost on a
-    wall of tens of thousands of returns (a few hundred voxels per part)."""
+    lorry of tens of thousands of returns (a few hundred voxels)."""
     motion_min_speed_mps: float = 1.0
     """Registered speed from which a structure cluster moves, m/s; below it
     the cluster is at rest. Static structure of the urban scans registers
@@ -1045,19 +1045,17 @@ class StructureParams:
     (measured: a 10 m lorry at 4 m/s registered at rest with 0.7); false
     motion of static structure is left to the free-space test."""
     motion_free_fraction: float = 0.02
-    """A registered motion counts only when at least this fraction of the
-    cluster's voxels (of those with an earlier return in their direction)
-    stand where the earlier scan saw through: a lorry's front and the strip
-    of side it drove into (3.9-10 % for a lorry driving along its length,
-    100 % for a face driving at the sensor). A wall whose visible end moves
-    at the range limit or behind an occluder registers as motion but stands
-    where the earlier rays ended on it (0 % on the urban encounters measured,
-    docs/SCENES.md)."""
-    motion_min_free_voxels: int = 10
-    """Fewest voxels in the earlier free space for a motion to count (with
-    ``motion_free_fraction``): one or two voxels of a 60-voxel wall top seen
-    from above stood in "free space" on an urban encounter (range noise at
-    the edge of the top), a lorry's front gives tens to hundreds."""
+    """A structure cluster is registered (and may move) only when at least
+    this fraction of its points (of those with an earlier return in their
+    direction) stand where the scan ``motion_lag_s`` earlier saw through: a
+    lorry's front and the strip of side it drove into. Structure at rest
+    stands where the earlier rays ended on it; registration alone also
+    "moves" a wall whose visible end shifts at the range limit or behind an
+    occluder (docs/SCENES.md has the measured fractions)."""
+    motion_min_free_points: int = 10
+    """Fewest points in the earlier free space for a cluster to be
+    registered (with ``motion_free_fraction``): a few points at the edge of a
+    static wall's top or a pole's silhouette can land there."""
     motion_free_tolerance_m: float = 0.5
     """Range beyond a point from which an earlier ray passed through it, m:
     above the range change of a half-bin offset at 60 degrees incidence
@@ -1068,10 +1066,10 @@ class StructureParams:
             raise ValueError("StructureParams.enabled must be true or false")
         if not isinstance(self.track_motion, bool):
             raise ValueError("StructureParams.track_motion must be true or false")
-        _check_int(self, "motion_min_free_voxels")
-        if self.motion_min_free_voxels < 1:
-            raise ValueError("StructureParams.motion_min_free_voxels must be >= 1, got "
-                             f"{self.motion_min_free_voxels!r}")
+        _check_int(self, "motion_min_free_points")
+        if self.motion_min_free_points < 1:
+            raise ValueError("StructureParams.motion_min_free_points must be >= 1, got "
+                             f"{self.motion_min_free_points!r}")
         _check_ranges(self, {"max_part_radius_m": (0.05, 100.0, False),
                              "ground_contact_m": (0.0, 100.0, True),
                              "thin_std_m": (0.0, 100.0, True),

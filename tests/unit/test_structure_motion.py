@@ -51,7 +51,11 @@ def test_registration_recovers_the_shift_of_a_box():
     src = voxel_centroids(_box_faces(rng) + shift, SP.motion_voxel_m)[0]
     found, misfit = register_translation(src, tree, normals, 5.4, SP.motion_trim)
     np.testing.assert_allclose(found, -shift, atol=0.03)
-    assert misfit < 0.1
+    # The misfit (mean clipped nearest distance) is that of two samplings of
+    # one surface, well under a voxel, and far below the misfit at rest.
+    at_rest = float(np.mean(np.minimum(tree.query(src)[0], 5.4)))
+    assert misfit < 0.5 * SP.motion_voxel_m < at_rest
+    assert misfit < 0.25 * at_rest
 
 
 def test_a_plane_sliding_along_itself_gets_no_tangential_motion():

@@ -6,27 +6,32 @@ the ground or thin: :func:`tubeavoid.perception.pipeline.perceive_scene`) to
 guidance as a sphere. A part's centre is not a track: it moves from scan to
 scan as the visible surface changes with the vehicle's own motion, so a
 Kalman filter on it would read motion into a wall. :class:`StructureMotion`
-instead registers each structure cluster of the scan onto the structure
-points of the scan ``StructureParams.motion_lag_s`` earlier (both in the NED
-world frame) and reads the cluster's velocity from the translation:
+compares each structure cluster with the scan ``StructureParams.motion_lag_s``
+earlier (both in the NED world frame):
 
-* Registration is translation-only ICP (iterated nearest neighbours on voxel
-  centroids, trimmed to the closest fraction of the pairs), from zero
-  translation. Surfaces that came into view since the earlier scan pair badly
-  and are trimmed away; a face moving along itself is seen by its edges only.
-* The registration is horizontal (north and east only). Structure that moves
-  is a vehicle on the road; a pole's or a wall's edge whose visible length
-  grows as the vehicle climbs would otherwise read as vertical motion (seen
-  on an urban encounter: 2 m/s "down" for an edge at rest).
-* A cluster is moving when the registered speed is at least
-  ``motion_min_speed_mps``; its parts then carry that velocity (zero
-  acceleration). Otherwise, and whenever the registration has too few pairs,
-  too little overlap or no earlier scan, it is at rest: structure is static
-  until seen to move, so a wall needs no convergence period before it is
-  avoided, as before.
+1. **Free space.** A structure that moved stands now where the earlier scan
+   saw through (its rays went on to the ground behind); one at rest stands
+   where the earlier rays ended on it. A cluster goes on only when enough of
+   its points lie more than ``motion_free_tolerance_m`` in front of the
+   nearest earlier return in their direction and the 8 directions around it
+   (:func:`seen_through`). This test is cheap, and structure at rest rarely
+   passes it, so it rarely pays for step 2.
+2. **Registration.** Translation-only, point-to-plane ICP of the cluster's
+   voxel centroids onto the earlier scan's structure, in the horizontal plane
+   (a structure that moves is a vehicle on the road; a pole's edge whose
+   visible length grows as the vehicle climbs would otherwise read as
+   vertical motion). It starts from rest and from every velocity found on the
+   previous scan and keeps the start of least misfit: a lorry's side slides
+   along itself and pairs equally well at rest, its front face shows the
+   motion. A direction that no visible face constrains gets no motion.
+3. A registered speed within ``motion_min_speed_mps`` to
+   ``motion_max_speed_mps`` is the cluster's velocity; its parts carry it
+   (zero acceleration). Everything else is at rest: structure is static until
+   seen to move, so a wall needs no convergence period before it is avoided.
 
-The threshold is set from measurement: on the scans of urban encounters the
-registered speed of static structure stays well below it (``docs/SCENES.md``).
+Step 1 is needed: registration alone gave 1-8 m/s to static walls and poles
+on urban encounters, as their visible ends moved at the range limit or
+behind occluders (``docs/SCENES.md``).
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from tubeavoid.params import StructureParams
@@ -44,11 +50,21 @@ from tubeavoid.perception.split import voxel_centroids
 
 __all__ = ["StructureMotion", "register_translation", "seen_through", "surface_normals"]
 
-_ICP_ITERATIONS = 20
-"""Most ICP iterations; a static cluster converges in 2-4, a cluster moving
-3 m between the two scans in about 10."""
-_ICP_TOLERANCE_M = 1e-3
-"""ICP stops when the translation changes by less than this, m."""
+_ICP_ITERATIONS = 10
+"""Most ICP iterations: from the previous scan's velocity a moving lorry
+converges in 2-4; from rest, a 2 m shift in 5-8."""
+_ICP_TOLERANCE_M = 5e-3
+"""ICP stops when the translation changes by less than this, m (0.01 m/s
+over the 0.5 s lag)."""
+_MAX_SOURCE = 300
+"""Most voxel centroids of a cluster that the registration moves (every k-th
+beyond): its cost per iteration is one tree query of these."""
+_MAX_VOXEL_POINTS = 8000
+"""Most points of a cluster that are voxelised (every k-th beyond): a lorry
+close by returns 30-40k, a few per 0.3 m voxel already fill its surface."""
+_MAX_FREE_POINTS = 4000
+"""Most points of a cluster that the free-space test looks at (every k-th
+beyond; ``motion_min_free_points`` counts among these)."""
 _MIN_PAIRS = 8
 """Fewest voxel pairs for a registration to count (else: at rest)."""
 _HORIZONTAL = np.array([1.0, 1.0, 0.0])
@@ -60,7 +76,8 @@ least this fraction of the largest (a plane alone constrains one direction,
 a corner three)."""
 
 
-def surface_normals(points: np.ndarray, tree: cKDTree) -> np.ndarray:
+def surface_normals(points: np.ndarray, tree: cKDTree,
+                    which: np.ndarray | None = None) -> np.ndarray:
     """Unit surface normal at each point: the least-variance axis of its neighbours.
 
     Parameters
@@ -69,19 +86,44 @@ def surface_normals(points: np.ndarray, tree: cKDTree) -> np.ndarray:
         Voxel centroids, NED world frame, m (the data of ``tree``).
     tree : scipy.spatial.cKDTree
         Tree over ``points``.
+    which : ndarray of int, optional
+        Rows of ``points`` to compute (default: all).
 
     Returns
     -------
-    ndarray, shape (M, 3)
+    ndarray, shape (M, 3) or (len(which), 3)
         Unit normals (sign arbitrary), NED; from the ``_NORMAL_NEIGHBOURS``
         nearest points (fewer when there are fewer points).
     """
+    at = points if which is None else points[which]
     k = min(_NORMAL_NEIGHBOURS, points.shape[0])
-    _, idx = tree.query(points, k=k)
-    nb = points[idx.reshape(points.shape[0], k)]
+    _, idx = tree.query(at, k=k)
+    nb = points[idx.reshape(at.shape[0], k)]
     d = nb - nb.mean(axis=1, keepdims=True)
     cov = np.einsum("mki,mkj->mij", d, d)
     return np.linalg.eigh(cov)[1][:, :, 0]
+
+
+def _thinned(points: np.ndarray, most: int) -> np.ndarray:
+    """Every k-th row of ``points``, with k the least that keeps at most ``most``."""
+    n = points.shape[0]
+    return points if n <= most else points[:: -(-n // most)]
+
+
+class _LazyNormals:
+    """Normals of a tree's points, computed for the rows asked for and kept."""
+
+    def __init__(self, points: np.ndarray, tree: cKDTree) -> None:
+        self.points, self.tree = points, tree
+        self.normals = np.zeros((points.shape[0], 3))
+        self.done = np.zeros(points.shape[0], dtype=bool)
+
+    def __getitem__(self, idx: np.ndarray) -> np.ndarray:
+        missing = np.unique(idx[~self.done[idx]])
+        if missing.size:
+            self.normals[missing] = surface_normals(self.points, self.tree, missing)
+            self.done[missing] = True
+        return self.normals[idx]
 
 
 def register_translation(
@@ -107,7 +149,7 @@ def register_translation(
         Points now (voxel centroids), NED world frame, m.
     target : scipy.spatial.cKDTree
         Tree over the earlier points, NED world frame, m.
-    normals : ndarray, shape (M, 3)
+    normals : ndarray, shape (M, 3), or indexable like one
         Unit normals of the target points (:func:`surface_normals`).
     max_pair_m : float
         Largest distance of a nearest-neighbour pair, m.
@@ -154,47 +196,137 @@ def register_translation(
     return shift, float(np.mean(np.minimum(dist, max_pair_m)))
 
 
-def _bins(d: np.ndarray, az_res_deg: float, el_res_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Range and flat (elevation, azimuth) bin of each direction ``d`` (NED, m)."""
-    r = np.sqrt(np.einsum("ij,ij->i", d, d))
-    az = np.degrees(np.arctan2(d[:, 1], d[:, 0])) + 180.0
-    el = np.degrees(np.arcsin(np.clip(-d[:, 2] / np.maximum(r, 1e-12), -1.0, 1.0))) + 90.0
-    n_az = int(math.ceil(360.0 / az_res_deg))
-    i_az = np.minimum((az / az_res_deg).astype(np.int64), n_az - 1)
-    i_el = (el / el_res_deg).astype(np.int64)
-    return r, i_el * n_az + i_az
+@njit(cache=True, inline="always")
+def _atan2_deg(y: float, x: float) -> float:  # pragma: no cover - numba
+    """atan2 in degrees, within 1e-3 degrees (a polynomial: 4x cheaper than libm
+    here). The bins of the earlier and the current points use the same one."""
+    ax, ay = abs(x), abs(y)
+    if ax == 0.0 and ay == 0.0:
+        return 0.0
+    swap = ay > ax
+    z = ax / ay if swap else ay / ax
+    z2 = z * z
+    a = z * (0.99997726 + z2 * (-0.33262347 + z2 * (0.19354346 + z2 * (
+        -0.11643287 + z2 * (0.05265332 + z2 * -0.01172120)))))
+    if swap:
+        a = 0.5 * math.pi - a
+    if x < 0.0:
+        a = math.pi - a
+    if y < 0.0:
+        a = -a
+    return a * (180.0 / math.pi)
+
+
+@njit(cache=True, inline="always")
+def _bin(dx: float, dy: float, dz: float, az_res_deg: float, el_res_deg: float,
+         n_az: int, n_el: int) -> tuple:  # pragma: no cover - numba
+    """(elevation row, azimuth column) of a direction (NED, m)."""
+    ia = min(int((_atan2_deg(dy, dx) + 180.0) / az_res_deg), n_az - 1)
+    ie = min(int((_atan2_deg(-dz, math.sqrt(dx * dx + dy * dy)) + 90.0) / el_res_deg), n_el - 1)
+    return max(ie, 0), max(ia, 0)
+
+
+@njit(cache=True)
+def _depth_image(points, origin, az_res_deg, el_res_deg, n_az, n_el):  # pragma: no cover - numba
+    """Nearest return per (elevation, azimuth) bin seen from ``origin`` (inf: none), m."""
+    img = np.full(n_el * n_az, np.inf)
+    for i in range(points.shape[0]):
+        dx = points[i, 0] - origin[0]
+        dy = points[i, 1] - origin[1]
+        dz = points[i, 2] - origin[2]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if r <= 0.0:
+            continue
+        ie, ia = _bin(dx, dy, dz, az_res_deg, el_res_deg, n_az, n_el)
+        k = ie * n_az + ia
+        if r < img[k]:
+            img[k] = r
+    return img
+
+
+@njit(cache=True)
+def _free_count(points, origin, img, az_res_deg, el_res_deg, n_az, n_el,
+                tolerance_m):  # pragma: no cover - numba
+    """(free, known) of ``points`` against a depth image (see :func:`seen_through`)."""
+    free = 0
+    known = 0
+    for i in range(points.shape[0]):
+        dx = points[i, 0] - origin[0]
+        dy = points[i, 1] - origin[1]
+        dz = points[i, 2] - origin[2]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if r <= 0.0:
+            continue
+        ie, ia = _bin(dx, dy, dz, az_res_deg, el_res_deg, n_az, n_el)
+        if img[ie * n_az + ia] == np.inf:
+            continue
+        known += 1
+        nearest = np.inf
+        for de in range(-1, 2):
+            e = ie + de
+            if e < 0 or e >= n_el:
+                continue
+            for da in range(-1, 2):
+                a = (ia + da) % n_az
+                v = img[e * n_az + a]
+                if v < nearest:
+                    nearest = v
+        if nearest > r + tolerance_m:
+            free += 1
+    return free, known
 
 
 @dataclass
 class _Scan:
     time_s: float
-    reps: np.ndarray
+    clusters: tuple[np.ndarray, ...]
     points: np.ndarray | None = None
     origin: np.ndarray | None = None
+    voxel_m: float = 0.2
+    reps: np.ndarray | None = field(default=None)
+    cluster_reps: dict = field(default_factory=dict)
     tree: cKDTree | None = field(default=None)
-    normals: np.ndarray | None = field(default=None)
-    depth: dict | None = field(default=None)
+    normals: _LazyNormals | None = field(default=None)
+    image: np.ndarray | None = field(default=None)
 
-    def surface(self) -> tuple[cKDTree, np.ndarray]:
-        """Tree and normals of the scan's structure points, built on first use."""
+    def surface(self) -> tuple[np.ndarray, cKDTree, _LazyNormals]:
+        """Voxel centroids, their tree and normals of the scan's structure, built on first use."""
         if self.tree is None:
+            self.reps = np.concatenate(
+                [self.voxels(k) for k in range(len(self.clusters))])
             self.tree = cKDTree(self.reps)
-            self.normals = surface_normals(self.reps, self.tree)
-        return self.tree, self.normals
+            self.normals = _LazyNormals(self.reps, self.tree)
+        return self.reps, self.tree, self.normals
 
-    def ranges(self, az_res_deg: float, el_res_deg: float) -> tuple[np.ndarray, np.ndarray]:
-        """Sorted occupied bins and the nearest return in each, of every point of the scan."""
-        if self.depth is None:
-            r, b = _bins(self.points - self.origin, az_res_deg, el_res_deg)
-            order = np.lexsort((r, b))
-            b, r = b[order], r[order]
-            first = np.concatenate([[True], b[1:] != b[:-1]]) if b.size else b.astype(bool)
-            self.depth = {"bins": b[first], "range": r[first]}
-        return self.depth["bins"], self.depth["range"]
+    def voxels(self, k: int) -> np.ndarray:
+        """Voxel centroids of cluster ``k`` (computed once: as the source of this
+        scan's registration, and again as a later scan's target)."""
+        if k not in self.cluster_reps:
+            c = _thinned(self.clusters[k], _MAX_VOXEL_POINTS)
+            self.cluster_reps[k] = voxel_centroids(c, self.voxel_m)[0]
+        return self.cluster_reps[k]
+
+    def depth(self, az_res_deg: float, el_res_deg: float) -> np.ndarray:
+        """Nearest return per direction bin of every point of the scan, built on first use."""
+        if self.image is None:
+            n_az, n_el = _grid_size(az_res_deg, el_res_deg)
+            self.image = _depth_image(self.points, self.origin, az_res_deg, el_res_deg,
+                                      n_az, n_el)
+        return self.image
 
 
-def seen_through(points: np.ndarray, earlier: _Scan, az_res_deg: float, el_res_deg: float,
-                 tolerance_m: float) -> tuple[int, int]:
+def _grid_size(az_res_deg: float, el_res_deg: float) -> tuple[int, int]:
+    return int(math.ceil(360.0 / az_res_deg)), int(math.ceil(180.0 / el_res_deg)) + 1
+
+
+def seen_through(
+    points: np.ndarray,
+    earlier_points: np.ndarray,
+    earlier_origin: np.ndarray,
+    az_res_deg: float,
+    el_res_deg: float,
+    tolerance_m: float,
+) -> tuple[int, int]:
     """How many of ``points`` lay in free space on an earlier scan.
 
     A point was in free space when the earlier scan's nearest return in its
@@ -208,8 +340,10 @@ def seen_through(points: np.ndarray, earlier: _Scan, az_res_deg: float, el_res_d
     ----------
     points : ndarray, shape (N, 3)
         Points now, NED world frame, m.
-    earlier : _Scan
-        The earlier scan, with all its points and its sensor origin.
+    earlier_points : ndarray, shape (M, 3)
+        Every return of the earlier scan, NED world frame, m.
+    earlier_origin : ndarray, shape (3,)
+        Sensor position of the earlier scan, NED, m.
     az_res_deg, el_res_deg : float
         Bin size, degrees (the sensor's resolution).
     tolerance_m : float
@@ -221,27 +355,13 @@ def seen_through(points: np.ndarray, earlier: _Scan, az_res_deg: float, el_res_d
         Points in free space earlier, and points whose direction had an
         earlier return.
     """
-    if earlier.points is None or earlier.points.shape[0] == 0 or points.shape[0] == 0:
-        return 0, 0
-    bins, near = earlier.ranges(az_res_deg, el_res_deg)
-    r, b = _bins(points - earlier.origin, az_res_deg, el_res_deg)
-    n_az = int(math.ceil(360.0 / az_res_deg))
-    j = np.minimum(np.searchsorted(bins, b), bins.size - 1)
-    known = bins[j] == b
-    # The nearest earlier return over the bin and its 8 neighbours: a ray of
-    # the next bin that passed just beside a pole's silhouette is no evidence
-    # (measured: 16 of 140 voxels of a static pole "free" on one bin only).
-    nearest = np.where(known, near[j], np.inf)
-    for d_el in (-1, 0, 1):
-        for d_az in (-1, 0, 1):
-            if d_el == 0 and d_az == 0:
-                continue
-            q = b + d_el * n_az + d_az
-            jq = np.minimum(np.searchsorted(bins, q), bins.size - 1)
-            hit = bins[jq] == q
-            nearest = np.where(hit, np.minimum(nearest, near[jq]), nearest)
-    free = known & (nearest > r + tolerance_m)
-    return int(np.count_nonzero(free)), int(np.count_nonzero(known))
+    n_az, n_el = _grid_size(az_res_deg, el_res_deg)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    org = np.asarray(earlier_origin, dtype=np.float64).reshape(3)
+    img = _depth_image(np.ascontiguousarray(earlier_points, dtype=np.float64), org,
+                       float(az_res_deg), float(el_res_deg), n_az, n_el)
+    return _free_count(pts, org, img, float(az_res_deg), float(el_res_deg), n_az, n_el,
+                       float(tolerance_m))
 
 
 class StructureMotion:
@@ -310,18 +430,36 @@ class StructureMotion:
         out = np.zeros((len(clusters), 3))
         if not p.track_motion:
             return out
-        reps = [voxel_centroids(c, p.motion_voxel_m)[0] for c in clusters]
         ref = self._reference(time_s)
-        if ref is not None and ref.reps.shape[0] >= _MIN_PAIRS and ref.points is not None:
+        if clusters and points is not None and origin is not None:
+            # Copies: the caller may reuse its buffers for the next scan.
+            now = _Scan(time_s, tuple(np.array(c, dtype=np.float64) for c in clusters),
+                        np.array(points, dtype=np.float64),
+                        np.array(origin, dtype=np.float64).reshape(3), p.motion_voxel_m)
+        else:
+            now = _Scan(time_s, ())
+        if ref is not None and ref.points is not None and now.clusters:
             dt = time_s - ref.time_s
-            tree, normals = ref.surface()
+            az, el = self._res
+            n_az, n_el = _grid_size(az, el)
+            img = ref.depth(az, el)
             max_pair = p.motion_max_speed_mps * dt + 2.0 * p.motion_voxel_m
             # Start from rest, and from every velocity measured on the previous
             # scan: a face sliding along itself pairs at rest as well as at its
             # true shift, and the best misfit over all points tells them apart.
             starts = [None] + [-v * dt for v in self._moving]
-            for k, src in enumerate(reps):
-                if src.shape[0] < _MIN_PAIRS:
+            for k, cluster in enumerate(now.clusters):
+                # A structure that moved stands now where the earlier scan saw
+                # through; one at rest stands where the earlier rays ended on it.
+                # This test comes first: it is cheap, and structure at rest never
+                # reaches the registration.
+                free, known = _free_count(_thinned(cluster, _MAX_FREE_POINTS), ref.origin, img,
+                                          az, el, n_az, n_el, p.motion_free_tolerance_m)
+                if free < p.motion_min_free_points or free < p.motion_free_fraction * known:
+                    continue
+                src = _thinned(now.voxels(k), _MAX_SOURCE)
+                _, tree, normals = ref.surface()
+                if src.shape[0] < _MIN_PAIRS or tree.n < _MIN_PAIRS:
                     continue
                 best = None
                 for start in starts:
@@ -331,25 +469,16 @@ class StructureMotion:
                         best = reg
                 if best is None:
                     continue
+                # Registration also "moves" a wall whose visible end shifts at
+                # the range limit or behind an occluder; the free-space test
+                # above has already ruled that out.
                 velocity = -best[0] / dt
                 speed = float(np.sqrt(velocity @ velocity))
-                if not p.motion_min_speed_mps <= speed <= p.motion_max_speed_mps:
-                    continue
-                # Registration also "moves" a wall whose visible end shifts at
-                # the range limit or behind an occluder. A structure that moved
-                # stands now where the earlier scan saw through: confirm it.
-                free, known = seen_through(src, ref, *self._res, p.motion_free_tolerance_m)
-                if free >= p.motion_min_free_voxels and free >= p.motion_free_fraction * known:
+                if p.motion_min_speed_mps <= speed <= p.motion_max_speed_mps:
                     out[k] = velocity
         self._moving = [v for v in out if v.any()]
         keep_from = time_s - 1.5 * p.motion_lag_s
         while self._history and self._history[0].time_s < keep_from:
             self._history.popleft()
-        if reps and points is not None and origin is not None:
-            # A copy: the caller may reuse its buffer for the next scan.
-            self._history.append(_Scan(time_s, np.concatenate(reps),
-                                       np.array(points, dtype=float),
-                                       np.array(origin, dtype=float).reshape(3)))
-        else:
-            self._history.append(_Scan(time_s, np.zeros((0, 3))))
+        self._history.append(now)
         return out
