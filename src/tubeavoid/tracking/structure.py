@@ -261,17 +261,17 @@ def _free_count(points, origin, img, az_res_deg, el_res_deg, n_az, n_el,
         if img[ie * n_az + ia] == np.inf:
             continue
         known += 1
-        nearest = np.inf
+        passed = True
         for de in range(-1, 2):
-            e = ie + de
-            if e < 0 or e >= n_el:
-                continue
+            e = min(max(ie + de, 0), n_el - 1)
             for da in range(-1, 2):
-                a = (ia + da) % n_az
-                v = img[e * n_az + a]
-                if v < nearest:
-                    nearest = v
-        if nearest > r + tolerance_m:
+                # Every ray around must have returned from beyond the point: a
+                # ray without a return may have been blocked by the point's own
+                # surface at grazing incidence (no return, but no pass either).
+                v = img[e * n_az + (ia + da) % n_az]
+                if v == np.inf or v <= r + tolerance_m:
+                    passed = False
+        if passed:
             free += 1
     return free, known
 
