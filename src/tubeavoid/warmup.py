@@ -32,13 +32,17 @@ import numpy as np
 __all__ = ["start_warmup", "warm_kernels"]
 
 
-def warm_kernels(algorithms: Sequence[str] = ("tube-safe",)) -> float:
+def warm_kernels(algorithms: Sequence[str] = ("tube-safe",), scenes: bool = True) -> float:
     """Run every compiled kernel of the laws' onboard pipelines once.
 
     Parameters
     ----------
     algorithms : sequence of str
         Registry names of the laws (``tube``, ``cone``, ``tube-safe``, ...).
+    scenes : bool
+        Also fly 0.75 s over a ground towards a lorry driving across (ground
+        segmentation, the structure split and the structure motion kernels;
+        1.3-1.6 s of compilation of the motion kernels alone on a cold cache).
 
     Returns
     -------
@@ -84,23 +88,41 @@ def warm_kernels(algorithms: Sequence[str] = ("tube-safe",)) -> float:
             pos = v * t
             scan = lidar_scan(pos, centres0 + vel * t, radii, lidar, time_s=t)
             av.step(t, scan.points, pos, v, goal, pos)
+    if scenes:
+        # 3. A scene: the ground 4 m below and a lorry driving at the vehicle
+        # (structure whose motion is registered from the seventh scan on).
+        from tubeavoid.world import Box, GroundPlane
+
+        ground = GroundPlane(4.0)
+        lorry = Box((18.0, 0.0, 1.75), (10.0, 2.5, 4.5), 0.0, (-3.0, 0.0, 0.0))
+        av = Avoider(params, algorithms[0] if algorithms else "tube-safe")
+        for k in range(16):
+            t = 0.05 * k
+            scan = lidar_scan(np.zeros(3), np.zeros((0, 3)), np.zeros(0), lidar, time_s=t,
+                              statics=[ground, lorry.at(t)])
+            av.step(t, scan.points, np.zeros(3), np.zeros(3), goal, np.zeros(3))
     return time.perf_counter() - t0
 
 
-def _warm(algorithms: tuple[str, ...]) -> None:
+def _warm(algorithms: tuple[str, ...], scenes: bool) -> None:
     try:
-        warm_kernels(algorithms)
+        warm_kernels(algorithms, scenes)
     except Exception:  # noqa: BLE001 - best effort: the job compiles what is missing itself
         pass
 
 
-def start_warmup(algorithms: Sequence[str] = ("tube-safe",)) -> multiprocessing.Process | None:
+def start_warmup(
+    algorithms: Sequence[str] = ("tube-safe",), scenes: bool = False
+) -> multiprocessing.Process | None:
     """Start :func:`warm_kernels` in a background process (daemon, spawned).
 
     Parameters
     ----------
     algorithms : sequence of str
         Registry names of the laws the job will fly.
+    scenes : bool
+        Also the scene kernels (ground, structure); default off: the paper's
+        scenarios (``tubeavoid demo``) have no ground.
 
     Returns
     -------
@@ -110,7 +132,8 @@ def start_warmup(algorithms: Sequence[str] = ("tube-safe",)) -> multiprocessing.
     """
     try:
         proc = multiprocessing.get_context("spawn").Process(
-            target=_warm, args=(tuple(algorithms),), daemon=True, name="tubeavoid-warmup"
+            target=_warm, args=(tuple(algorithms), scenes), daemon=True,
+            name="tubeavoid-warmup",
         )
         proc.start()
     except (OSError, RuntimeError):
