@@ -24,8 +24,8 @@ delivered scan, without a Kalman filter: a part's centre moves from scan to
 scan as the visible surface changes with the vehicle's motion, which a filter
 would read as obstacle motion, and a structure needs no convergence period
 before it is avoided. A part is at rest (zero velocity and acceleration)
-unless its cluster is seen to move: each structure cluster is registered
-onto the structure of the scan 0.5 s earlier
+unless its cluster is seen to move: a structure cluster that stands where
+the scan 0.5 s earlier saw through is registered onto that scan's structure
 (:class:`tubeavoid.tracking.structure.StructureMotion`), and the parts of a
 cluster that moved carry its velocity.
 Static parts carry ids from :data:`STATIC_ID_BASE` up (per scan). Scans
