@@ -71,6 +71,7 @@ from tubeavoid.campaign.generator import generate_encounters
 from tubeavoid.scenario import Scenario, load_scenario
 from tubeavoid.sim import simulate
 from tubeavoid.tracking.structure import StructureMotion
+from tubeavoid.warmup import warm_kernels
 from tubeavoid.world import GroundPlane
 
 FLIGHTS = (
@@ -314,7 +315,10 @@ def main() -> None:
                 pickle.dump(recs, f)
             print(f"recordings saved to {args.save}")
 
-    # Compile/warm every code path once before timing.
+    # Compile/warm every code path once before timing (warm_kernels also
+    # reaches the structure-motion kernels, which a recording's first 40
+    # scans may not).
+    warm_kernels(("tube", "tube-safe"))
     warm = recs[-1]
     for alg in ("tube", "tube-safe"):
         av = Avoider(warm["params"], alg)
