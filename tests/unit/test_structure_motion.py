@@ -18,6 +18,7 @@ from tubeavoid.sim import simulate
 from tubeavoid.tracking.structure import (
     StructureMotion,
     register_translation,
+    seen_through,
     surface_normals,
 )
 from tubeavoid.world import Box, GroundPlane, lidar_scan
@@ -259,3 +260,24 @@ def test_the_separation_is_to_the_moved_lorry_and_it_can_run_the_vehicle_down(tm
     np.testing.assert_allclose(r.static_separation, truth, atol=1e-9)
     assert truth[-1] < 0.4 <= truth[-2]
     assert s["collision_time_s"] == pytest.approx(times[-1])
+
+
+def test_seen_through_counts_points_in_front_of_the_earlier_returns():
+    # Earlier: a wall 10 m north, every 0.25 degrees over +-10 degrees of
+    # azimuth and elevation (every bin of the 0.5 degree grid has returns).
+    ang = np.radians(np.arange(-10.0, 10.01, 0.25))
+    az, el = np.meshgrid(ang, ang)
+    d = np.column_stack([np.cos(el.ravel()) * np.cos(az.ravel()),
+                         np.cos(el.ravel()) * np.sin(az.ravel()), -np.sin(el.ravel())])
+    wall = d * (10.0 / d[:, :1])  # the plane x = 10 m
+    centre = np.radians(np.arange(-5.0, 5.01, 1.0))
+    a, e = np.meshgrid(centre, centre)
+    u = np.column_stack([np.cos(e.ravel()) * np.cos(a.ravel()),
+                         np.cos(e.ravel()) * np.sin(a.ravel()), -np.sin(e.ravel())])
+    n = u.shape[0]
+    for x, free in ((8.0, n), (9.7, 0), (10.0, 0), (12.0, 0)):
+        pts = u * (x / u[:, :1])
+        assert seen_through(pts, wall, np.zeros(3), 0.5, 0.5, 0.5) == (free, n), x
+    # Straight up there was no earlier return: nothing is known there.
+    up = np.array([[0.0, 0.0, -5.0], [0.1, 0.0, -5.0]])
+    assert seen_through(up, wall, np.zeros(3), 0.5, 0.5, 0.5) == (0, 0)

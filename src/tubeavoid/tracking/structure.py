@@ -218,12 +218,15 @@ def _atan2_deg(y: float, x: float) -> float:  # pragma: no cover - numba
 
 
 @njit(cache=True, inline="always")
-def _bin(dx: float, dy: float, dz: float, az_res_deg: float, el_res_deg: float,
-         n_az: int, n_el: int) -> tuple:  # pragma: no cover - numba
-    """(elevation row, azimuth column) of a direction (NED, m)."""
+def _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el) -> tuple:  # pragma: no cover
+    """Range (m; 0 at the origin) and (elevation row, azimuth column) of point i from origin."""
+    dx = points[i, 0] - origin[0]
+    dy = points[i, 1] - origin[1]
+    dz = points[i, 2] - origin[2]
+    r = math.sqrt(dx * dx + dy * dy + dz * dz)
     ia = min(int((_atan2_deg(dy, dx) + 180.0) / az_res_deg), n_az - 1)
     ie = min(int((_atan2_deg(-dz, math.sqrt(dx * dx + dy * dy)) + 90.0) / el_res_deg), n_el - 1)
-    return max(ie, 0), max(ia, 0)
+    return r, max(ie, 0), max(ia, 0)
 
 
 @njit(cache=True)
@@ -231,13 +234,9 @@ def _depth_image(points, origin, az_res_deg, el_res_deg, n_az, n_el):  # pragma:
     """Nearest return per (elevation, azimuth) bin seen from ``origin`` (inf: none), m."""
     img = np.full(n_el * n_az, np.inf)
     for i in range(points.shape[0]):
-        dx = points[i, 0] - origin[0]
-        dy = points[i, 1] - origin[1]
-        dz = points[i, 2] - origin[2]
-        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        r, ie, ia = _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el)
         if r <= 0.0:
             continue
-        ie, ia = _bin(dx, dy, dz, az_res_deg, el_res_deg, n_az, n_el)
         k = ie * n_az + ia
         if r < img[k]:
             img[k] = r
@@ -251,13 +250,9 @@ def _free_count(points, origin, img, az_res_deg, el_res_deg, n_az, n_el,
     free = 0
     known = 0
     for i in range(points.shape[0]):
-        dx = points[i, 0] - origin[0]
-        dy = points[i, 1] - origin[1]
-        dz = points[i, 2] - origin[2]
-        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        r, ie, ia = _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el)
         if r <= 0.0:
             continue
-        ie, ia = _bin(dx, dy, dz, az_res_deg, el_res_deg, n_az, n_el)
         if img[ie * n_az + ia] == np.inf:
             continue
         known += 1
