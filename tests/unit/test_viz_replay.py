@@ -639,3 +639,39 @@ def test_split_scan_points_budgets():
     assert np.array_equal(gr[1], pts[7]) and np.array_equal(st[0], pts[700])
     sph, st, gr = rp.split_scan_points(pts, np.repeat([-2, 0], [50, 950]), 300)
     assert len(gr) == 50 and len(st) == 0 and len(sph) == 238  # ceil(950 / 250) = 4
+
+
+def test_a_moving_box_replays_where_it_was_at_each_scan(tmp_path):
+    # A lorry driving across: the run's statics are found (the separation is
+    # to the moved box), the regenerated scans are the loop's, and the box is
+    # drawn by its points only (no mesh at its t = 0 place).
+    text = (Path(__file__).parents[2] / "benchmarks" / "lorry.toml").read_text()
+    f = tmp_path / "lorry.toml"
+    f.write_text(text.replace("duration_s = 25.0", "duration_s = 3.0"))
+    scen = load_scenario(f)
+    from tubeavoid.sim import loop
+
+    lidar_scan = loop.lidar_scan
+    seen = []
+
+    def recording(*args, **kwargs):
+        scan = lidar_scan(*args, **kwargs)
+        seen.append(scan)
+        return scan
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(loop, "lidar_scan", recording)
+        result = simulate(scen, "none")
+    assert rp.scenario_statics(result) == scen.statics
+    idx = np.arange(result.scan_t.size)
+    scans, matching, hits = rp.regenerate_scans(result, idx, scen.params.sensor, scen.statics,
+                                                return_hits=True)
+    assert matching == result.scan_t.size == len(seen)
+    for s, scan in enumerate(seen):
+        assert np.array_equal(scans[s], scan.points)
+    # statics[1] (after the ground) has hit code -4; its front face (largest y
+    # of its points) advances 4 m/s x 0.9 s between the scans at 2.0 and 2.9 s.
+    front = [scans[s][hits[s] == -4][:, 1].max() for s in (40, 58)]
+    assert front[1] - front[0] == pytest.approx(3.6, abs=0.1)
+    b = rp.build_replay(result, lidar=scen.params.sensor)
+    assert "walls, buildings (boxes)" not in b["names"] and "ground" in b["names"]

@@ -36,7 +36,7 @@ from tubeavoid.sim.result import RunResult
 from tubeavoid.types import GuidanceDecision, Scan
 from tubeavoid.vehicle.model import Hexacopter
 from tubeavoid.world.lidar import lidar_scan
-from tubeavoid.world.static import Box, static_separation
+from tubeavoid.world.static import any_moving, static_separation, statics_at
 
 __all__ = ["ALGORITHMS", "CANDIDATES_PER_DECISION", "candidate_rows", "simulate"]
 
@@ -121,7 +121,7 @@ def simulate(
     statics = tuple(scenario.statics) or None
     static_rows: list[float] = []
     # A moving box (a lorry) is placed anew at every tick.
-    moving_statics = statics is not None and any(isinstance(s, Box) and s.moves for s in statics)
+    moving_statics = any_moving(statics)
     statics_t = statics
 
     # Obstacle truth does not depend on the vehicle: computed a block of ticks
@@ -159,7 +159,7 @@ def simulate(
         px, py, pz = xl[0], xl[1], xl[2]
         state_rows.append(xl)
         if moving_statics:
-            statics_t = tuple(s.at(t) if isinstance(s, Box) else s for s in statics)
+            statics_t = statics_at(statics, t)
 
         if n_obs:
             if n_obs <= _FEW_OBSTACLES:

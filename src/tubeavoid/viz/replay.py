@@ -374,7 +374,7 @@ def scenario_statics(result: RunResult) -> tuple[StaticPrimitive, ...] | None:
         longer loads, or holds another static world).
     """
     from tubeavoid.scenario import ScenarioError, load_scenario
-    from tubeavoid.world.static import static_separation
+    from tubeavoid.world.static import any_moving, static_separation, statics_at
 
     logged = np.asarray(result.static_separation, dtype=float)
     if logged.size == 0:
@@ -387,7 +387,9 @@ def scenario_statics(result: RunResult) -> tuple[StaticPrimitive, ...] | None:
         return None
     if not statics or logged.size > result.t.size:
         return None
-    again = np.array([static_separation(p, statics) for p in result.position[: logged.size]])
+    moving = any_moving(statics)
+    again = np.array([static_separation(p, statics_at(statics, t) if moving else statics)
+                      for p, t in zip(result.position[: logged.size], result.t, strict=False)])
     return statics if np.allclose(again, logged, rtol=0.0, atol=1e-9) else None
 
 
@@ -432,18 +434,22 @@ def regenerate_scans(
         Only with ``return_hits``: scan index -> (N,) int hit codes.
     """
     from tubeavoid.world.lidar import lidar_scan
+    from tubeavoid.world.static import any_moving, statics_at
 
     if lidar.range_noise_std_m or lidar.dropout_prob:
         raise ValueError("regenerate_scans needs a noise-free LidarParams")
     statics = tuple(statics) if statics else None  # as the loop: None keeps spheres only
+    moving = any_moving(statics)  # a moving box is placed at the scan's tick, as in the loop
     out: dict[int, np.ndarray] = {}
     hits: dict[int, np.ndarray] = {}
     matching = 0
     n_obs = len(result.radii)
     for s in np.unique(np.asarray(scan_indices, dtype=int)):
         k = int(np.clip(round(result.scan_t[s] / result.dt), 0, result.t.size - 1))
+        t_scan = float(result.scan_t[s])
         scan = lidar_scan(result.position[k], result.obstacle_centers[k], result.radii, lidar,
-                          time_s=float(result.scan_t[s]), statics=statics)
+                          time_s=t_scan,
+                          statics=statics_at(statics, result.t[k]) if moving else statics)
         counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
         matching += int(np.array_equal(counts, result.scan_points_per_obstacle[s])
                         and len(scan.points) == int(result.scan_n_points[s]))
@@ -712,8 +718,8 @@ def _static_traces(statics: Sequence[StaticPrimitive], lo_ned: np.ndarray,
                               (Box, "walls, buildings (boxes)", _BOX_COLOR)):
         verts, faces, text = [], [], []
         for j, prim in enumerate(statics):
-            if not isinstance(prim, kind):
-                continue
+            if not isinstance(prim, kind) or (kind is Box and prim.moves):
+                continue  # a moving box (a lorry) is drawn by its scan points only
             v, f = cylinder_mesh(prim) if kind is Cylinder else box_mesh(prim)
             faces.append(f + sum(len(b) for b in verts))
             verts.append(v)

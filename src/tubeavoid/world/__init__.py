@@ -10,12 +10,14 @@ from tubeavoid.world.static import (
     Cylinder,
     GroundPlane,
     StaticPrimitive,
+    any_moving,
     ground_from_world,
     static_distances,
     static_from_table,
     static_hit_code,
     static_index,
     static_separation,
+    statics_at,
 )
 
 __all__ = [
@@ -31,10 +33,12 @@ __all__ = [
     "obstacle_radii",
     "ray_directions",
     "ray_grid",
+    "any_moving",
     "ground_from_world",
     "static_distances",
     "static_from_table",
     "static_hit_code",
     "static_index",
     "static_separation",
+    "statics_at",
 ]

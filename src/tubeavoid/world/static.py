@@ -55,12 +55,14 @@ __all__ = [
     "Cylinder",
     "GroundPlane",
     "StaticPrimitive",
+    "any_moving",
     "ground_from_world",
     "static_distances",
     "static_from_table",
     "static_hit_code",
     "static_index",
     "static_separation",
+    "statics_at",
 ]
 
 CLUTTER_HIT = -1
@@ -561,6 +563,29 @@ def static_separation(position: np.ndarray, statics: Sequence[StaticPrimitive]) 
     """
     x, y, z = (float(v) for v in np.asarray(position, dtype=float).reshape(3))
     return min((s._distance_scalar(x, y, z) for s in statics), default=math.inf)
+
+
+def statics_at(statics: Sequence[StaticPrimitive], time_s: float) -> tuple[StaticPrimitive, ...]:
+    """The static world at ``time_s`` (s): every moving box placed by :meth:`Box.at`.
+
+    Parameters
+    ----------
+    statics : sequence of GroundPlane, Cylinder or Box
+        The world at t = 0 (``Scenario.statics``).
+    time_s : float
+        Time, s.
+
+    Returns
+    -------
+    tuple
+        The same primitives, in order; a box at rest is the same object.
+    """
+    return tuple(s.at(time_s) if isinstance(s, Box) else s for s in statics)
+
+
+def any_moving(statics: Sequence[StaticPrimitive] | None) -> bool:
+    """Some primitive of ``statics`` moves (a box with a velocity)."""
+    return bool(statics) and any(isinstance(s, Box) and s.moves for s in statics)
 
 
 # Scenario tables (issue 17 key names): ``[world]`` ground keys and the keys
