@@ -16,17 +16,27 @@ flies every encounter twice (motion on / off); the table gives collisions,
 runs below the 2 m margin and goals with 95 % Wilson intervals, plus the
 paired counts of encounters that only one mode fails.
 
+With ``--urban FOLDER`` it checks the other side instead: structure at rest.
+It flies ``tube-safe`` on the first ``--n`` encounters of an urban campaign
+folder (flown before structure motion existed), counts the free-space tests
+of :class:`~tubeavoid.tracking.structure.StructureMotion` and the clusters
+they pass, and compares each run's outcome, goal time and minimum separation
+with the folder's row.
+
 Usage::
 
     python benchmarks/traffic_motion.py --n 40 --algorithms tube-safe,tube,vo --workers 2
+    python benchmarks/traffic_motion.py --urban urban-ext --n 30
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import math
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -81,6 +91,43 @@ def _fly(job: tuple[int, str, bool]) -> dict:
             "sep": s["min_separation_m"], "goal_time": s.get("goal_time_s")}
 
 
+def _urban(folder: Path, n: int) -> None:
+    """Structure at rest: free-space tests and rows against an urban campaign folder."""
+    import tubeavoid.tracking.structure as structure_mod
+    from tubeavoid.params import StructureParams
+    from tubeavoid.scenario import load_scenario
+
+    rows = {r["encounter_id"]: r for r in csv.DictReader(open(folder / "results.csv"))
+            if r["algorithm"] == "tube-safe"}
+    tests: list[tuple[int, int]] = []
+    count = structure_mod._free_count
+
+    def counted(*args):
+        out = count(*args)
+        tests.append(out)
+        return out
+
+    structure_mod._free_count = counted
+    sp = StructureParams()
+    same = 0
+    files = sorted((folder / "encounters").glob("enc-*.toml"))[:n]
+    for f in files:
+        s = simulate(load_scenario(f), algorithm="tube-safe").summary()
+        r = rows[f.stem]
+        ok = (s["outcome"] == r["outcome"] and f"{s['min_separation_m']}" == r["min_separation_m"]
+              and (s.get("goal_time_s") is None) == (r["goal_time_s"] == "")
+              and (r["goal_time_s"] == "" or float(r["goal_time_s"]) == s["goal_time_s"]))
+        same += ok
+        print(f"{f.stem}: {s['outcome']}, min separation {s['min_separation_m']} m, "
+              f"{'same as' if ok else 'DIFFERS from'} the folder's row", flush=True)
+    structure_mod._free_count = count
+    passed = sum(fr >= sp.motion_min_free_points and fr >= sp.motion_free_fraction * kn
+                 for fr, kn in tests)
+    print(f"\n{len(files)} encounters: {same} rows the same; {len(tests)} free-space tests "
+          f"of structure clusters, most free points {max((a for a, _ in tests), default=0)}, "
+          f"{passed} passed (registered)")
+
+
 def _rate(k: int, n: int) -> str:
     lo, hi = wilson_interval(k, n)
     return f"{k}/{n} [{100 * lo:.1f}, {100 * hi:.1f}] %"
@@ -92,7 +139,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--algorithms", default="tube-safe,tube,vo")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--urban", type=Path, default=None,
+                    help="an urban campaign folder: check structure at rest instead")
     args = ap.parse_args()
+    if args.urban is not None:
+        _urban(args.urban, args.n)
+        return
     algs = args.algorithms.split(",")
     jobs = [(args.seed + i, a, m) for i in range(args.n) for a in algs for m in (True, False)]
     if args.workers > 1:
