@@ -17,9 +17,11 @@ from tubeavoid.tracking.kalman import (
     update,
 )
 from tubeavoid.tracking.manager import TrackManager
+from tubeavoid.tracking.structure import StructureMotion
 
 __all__ = [
     "Association",
+    "StructureMotion",
     "TrackManager",
     "associate",
     "ca_measurement_matrix",
