@@ -266,6 +266,7 @@ def test_a_law_that_avoids_into_the_floor_decides_again_with_it():
         av = Avoider(AllParams(), law)
         av.step(0.0, ground_scan.points, origin, vel, goal)
         av._static = PerceptionOutput((part,), (np.tile(c, (10, 1)),))
+        av._static_velocities = np.zeros((1, 3))  # the part at rest
         first = av._guide(origin, vel, goal, [ObstacleEstimate(c, np.zeros(3), np.zeros(3), 3.2)])
         out = av.step(0.05, None, origin, vel, goal)  # a lost scan: ground and part kept
         assert first.avoid and out.ground.found
