@@ -17,7 +17,7 @@ runs below the 2 m margin and goals with 95 % Wilson intervals, plus the
 paired counts of encounters that only one mode fails.
 
 With ``--urban FOLDER`` it checks the other side instead: structure at rest.
-It flies ``tube-safe`` on the first ``--n`` encounters of an urban campaign
+It flies the first of ``--algorithms`` on the first ``--n`` encounters of an urban campaign
 folder (flown before structure motion existed), counts the free-space tests
 of :class:`~tubeavoid.tracking.structure.StructureMotion` and the clusters
 they pass, and compares each run's outcome, goal time and minimum separation
@@ -26,7 +26,7 @@ with the folder's row.
 Usage::
 
     python benchmarks/traffic_motion.py --n 40 --algorithms tube-safe,tube,vo --workers 2
-    python benchmarks/traffic_motion.py --urban urban-ext --n 30
+    python benchmarks/traffic_motion.py --urban urban-ext --n 30 --algorithms tube-safe
 """
 
 from __future__ import annotations
@@ -91,14 +91,14 @@ def _fly(job: tuple[int, str, bool]) -> dict:
             "sep": s["min_separation_m"], "goal_time": s.get("goal_time_s")}
 
 
-def _urban(folder: Path, n: int) -> None:
+def _urban(folder: Path, n: int, algorithm: str) -> None:
     """Structure at rest: free-space tests and rows against an urban campaign folder."""
     import tubeavoid.tracking.structure as structure_mod
     from tubeavoid.params import StructureParams
     from tubeavoid.scenario import load_scenario
 
     rows = {r["encounter_id"]: r for r in csv.DictReader(open(folder / "results.csv"))
-            if r["algorithm"] == "tube-safe"}
+            if r["algorithm"] == algorithm}
     tests: list[tuple[int, int]] = []
     count = structure_mod._free_count
 
@@ -112,13 +112,13 @@ def _urban(folder: Path, n: int) -> None:
     same = 0
     files = sorted((folder / "encounters").glob("enc-*.toml"))[:n]
     for f in files:
-        s = simulate(load_scenario(f), algorithm="tube-safe").summary()
+        s = simulate(load_scenario(f), algorithm=algorithm).summary()
         r = rows[f.stem]
         ok = (s["outcome"] == r["outcome"] and f"{s['min_separation_m']}" == r["min_separation_m"]
               and (s.get("goal_time_s") is None) == (r["goal_time_s"] == "")
               and (r["goal_time_s"] == "" or float(r["goal_time_s"]) == s["goal_time_s"]))
         same += ok
-        print(f"{f.stem}: {s['outcome']}, min separation {s['min_separation_m']} m, "
+        print(f"{f.stem} {algorithm}: {s['outcome']}, min separation {s['min_separation_m']} m, "
               f"{'same as' if ok else 'DIFFERS from'} the folder's row", flush=True)
     structure_mod._free_count = count
     passed = sum(fr >= sp.motion_min_free_points and fr >= sp.motion_free_fraction * kn
@@ -142,10 +142,10 @@ def main() -> None:
     ap.add_argument("--urban", type=Path, default=None,
                     help="an urban campaign folder: check structure at rest instead")
     args = ap.parse_args()
-    if args.urban is not None:
-        _urban(args.urban, args.n)
-        return
     algs = args.algorithms.split(",")
+    if args.urban is not None:
+        _urban(args.urban, args.n, algs[0])
+        return
     jobs = [(args.seed + i, a, m) for i in range(args.n) for a in algs for m in (True, False)]
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers) as ex:
