@@ -195,7 +195,8 @@ def test_statics_are_drawn_without_errors(street_page):
     status, info = street_page["status"], street_page["info"]
     assert status["ready"] and status["errors"] == [] and status["webgl"]
     assert not [c for c in street_page["console"] if c[0] in ("error", "exception", "assert")]
-    assert status["n_traces"] == info.n_traces == 25  # 20 for one obstacle, 3 meshes, 2 point sets
+    # 20 for one obstacle, 3 meshes, 2 point sets, the separation to the statics
+    assert status["n_traces"] == info.n_traces == 26
     ground, poles, boxes = (status["trace_points"][i] for i in street_page["idx"])
     assert (ground, poles, boxes) == (4, 34, 8)  # a flat ground's quad, 16-sided pole, 8 corners
     assert info.scans_matching == info.scans_checked > 0

@@ -532,8 +532,20 @@ def test_static_traces_drawn_once_in_the_box(street, street_built):
         i = names.index(name)
         assert fig["data"][i]["type"] == "mesh3d" and i not in b["animated"]
         assert [r["traces"] for r in b["legend"] if r["label"] == name] == [[i]]
-    # 19 + 1 per obstacle as without statics, the three meshes and two more point traces
-    assert len(names) == 19 + len(result.radii) + len(STATIC_NAMES) + 2
+    # 19 + 1 per obstacle as without statics, the three meshes, two more point
+    # traces and the separation curve to the static world
+    assert len(names) == 19 + len(result.radii) + len(STATIC_NAMES) + 2 + 1
+    i = names.index("static world")
+    d = fig["data"][i]
+    assert d["type"] == "scatter" and i not in b["animated"]
+    # the curve is the logged separation to the statics (subsampled, rounded to
+    # the cm as every coordinate of the page), its minimum kept
+    t = np.asarray(d["x"], dtype=float)  # 0.01 s, the ticks 0.005 s: the two around
+    k = np.clip(np.floor(t / result.dt).astype(int)[:, None] + np.arange(-1, 3), 0,
+                result.static_separation.size - 1)
+    err = np.abs(result.static_separation[k] - np.asarray(d["y"], dtype=float)[:, None])
+    assert err.min(axis=1).max() <= 0.005 + 1e-9
+    assert min(d["y"]) == pytest.approx(float(result.static_separation.min()), abs=0.005 + 1e-9)
     scene = fig["layout"]["scene"]
     lo = np.array([scene["xaxis"]["range"][0], scene["yaxis"]["range"][1],
                    scene["zaxis"]["range"][0]])
@@ -628,7 +640,7 @@ def test_plotly_accepts_the_street_figure(street):
     _, result, _ = street
     b = rp.build_replay(result, frame_rate_hz=2.0)
     fig = go.Figure(b["figure"])
-    assert len(fig.data) == len(b["names"]) == 25
+    assert len(fig.data) == len(b["names"]) == 26
 
 
 def test_split_scan_points_budgets():

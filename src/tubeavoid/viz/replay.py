@@ -17,8 +17,10 @@ see :func:`plotly_bundle`) and one plotly figure with two panels:
   static world (``[world] ground_z_m``, ``[[static]]``, docs/SCENES.md), the
   ground, the cylinders and the boxes, which do not move and are drawn once
   (not in the frames), and the scan's points split by what they hit;
-- the separation (vehicle centre to obstacle surface) against time with a
-  cursor at the current time, the safety margin and body radius lines, and
+- the separation (vehicle centre to obstacle surface) against time, and with
+  a static world the logged separation to it (``static world``: the ground,
+  poles and boxes, the nearest at each tick), with a cursor at the current
+  time, the safety margin and body radius lines, and
   the event markers of :func:`tubeavoid.sim.events.extract_events` (the same
   extraction as ``REPRODUCTION.md``).
 
@@ -80,8 +82,9 @@ Decimation (what a frame holds):
 
 Size and speed (``benchmarks/bench_replay.py``): a Sim II replay (10.3 s, 105
 frames, 22 traces) is about 3.9 MB; an urban encounter's (not in the benchmark:
-tube-safe, 12.7 s, 129 frames, 5 cylinders and 3 boxes on a ground) 4.72 MB and
-27 traces (4.56 MB and 22 before the static world was drawn); its scans, about
+tube-safe, 12.7 s, 129 frames, 5 cylinders and 3 boxes on a ground) 4.74 MB and
+28 traces (4.56 MB and 22 before the static world was drawn, 4.72 MB and 27
+before its separation curve); its scans, about
 89,000 points each with the ground, make it 2 to 3 s to build (0.8 s without).
 What a replay's cold open costs in headless Chromium (software WebGL) is
 plotly.js's parse (the partial bundle takes about 40 % of the full one's time),
@@ -935,6 +938,16 @@ def build_replay(
     s_stride = max(1, math.ceil(result.t.size / 2000))
     y_hi = result.sensor_range_m + 1.0
     y_lo = min(0.0, float(sep.min()) - 0.2) if sep.size else 0.0
+    s_sep = np.asarray(result.static_separation, dtype=float)
+    if s_sep.size:
+        # the vehicle's distance to the static world (ground, poles, boxes), as logged
+        y_lo = min(y_lo, float(s_sep.min()) - 0.2)
+        idx = np.unique(np.concatenate([np.arange(0, s_sep.size, s_stride),
+                                        [int(np.argmin(s_sep)), s_sep.size - 1]]))
+        add({"type": "scatter", "name": "static world", "mode": "lines",
+             "x": _num(result.t[idx]), "y": _num(s_sep[idx]), **panel2d,
+             "line": {"color": _CYLINDER_COLOR, "width": 2},
+             "hovertemplate": "static world: %{y:.2f} m at %{x:.2f} s<extra></extra>"})
     for j in shown:
         idx = np.unique(np.concatenate([np.arange(0, result.t.size, s_stride),
                                         [int(np.argmin(sep[:, j])), result.t.size - 1]]))
