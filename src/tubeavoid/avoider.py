@@ -315,9 +315,10 @@ class Avoider:
         if observed:
             pp = self._pipeline
             scene = perceive_scene(pts, pp.tracking, origin, pp.ground, pp.structure)
+            moved, pending = self._motion.measure(ts, scene.structure, pts, origin)
             self._latest = self._tracker.update(ts, scene.moving, origin)
+            self._motion.commit(pending)  # after the tracker: a failed step changes neither
             self._ground, self._static = scene.ground, scene.static
-            moved = self._motion.update(ts, scene.structure, pts, origin)
             self._static_velocities = moved[list(scene.part_structure)].reshape(-1, 3)
             self._last_scan_time = ts
             self._last_observed = t
@@ -371,5 +372,6 @@ class Avoider:
             ground=self._ground,
             static=self._static,
             floor_applied=floor_applied,
-            static_velocities=self._static_velocities,
+            static_velocities=(None if self._static_velocities is None
+                               else self._static_velocities.copy()),
         )

@@ -1023,9 +1023,10 @@ class StructureParams:
     moves (:class:`tubeavoid.tracking.structure.StructureMotion`); false:
     every structure part is at rest, whatever it does."""
     motion_lag_s: float = 0.5
-    """Time between the two registered scans, s: a structure moving at
-    ``motion_min_speed_mps`` shifts 0.5 m in it, several voxels, while a
-    longer lag delays the first velocity."""
+    """Time between the two registered scans, s (at most 2: the scans of 1.5
+    lags are kept, every return of each): a structure moving at
+    ``motion_min_speed_mps`` shifts 0.5 m in it, while a longer lag delays
+    the first velocity."""
     motion_voxel_m: float = 0.3
     """Voxel edge of the registration's point sets, m: bounds its cost on a
     lorry of tens of thousands of returns (a few hundred voxels)."""
@@ -1067,16 +1068,21 @@ class StructureParams:
         if not isinstance(self.track_motion, bool):
             raise ValueError("StructureParams.track_motion must be true or false")
         _check_int(self, "motion_min_free_points")
-        if self.motion_min_free_points < 1:
-            raise ValueError("StructureParams.motion_min_free_points must be >= 1, got "
+        if not 1 <= self.motion_min_free_points <= 4000:
+            # The free-space test looks at 4000 points of a cluster at most.
+            raise ValueError("StructureParams.motion_min_free_points must be in [1, 4000], got "
                              f"{self.motion_min_free_points!r}")
         _check_ranges(self, {"max_part_radius_m": (0.05, 100.0, False),
                              "ground_contact_m": (0.0, 100.0, True),
                              "thin_std_m": (0.0, 100.0, True),
-                             "motion_lag_s": (0.0, 10.0, False),
+                             "motion_lag_s": (0.0, 2.0, False),
                              "motion_voxel_m": (0.01, 10.0, True),
                              "motion_min_speed_mps": (0.0, 100.0, False),
                              "motion_max_speed_mps": (0.0, 100.0, False),
                              "motion_trim": (0.0, 1.0, False),
                              "motion_free_fraction": (0.0, 1.0, True),
                              "motion_free_tolerance_m": (0.0, 100.0, True)})
+        if not self.motion_min_speed_mps < self.motion_max_speed_mps:
+            raise ValueError("StructureParams.motion_min_speed_mps must be below "
+                             f"motion_max_speed_mps, got {self.motion_min_speed_mps!r} and "
+                             f"{self.motion_max_speed_mps!r}")

@@ -426,10 +426,16 @@ def _static(table: Any, prefix: str) -> Cylinder | Box:
         )
     _check_keys(table, {"type", *STATIC_KEYS[kind]}, prefix)
     for key in STATIC_KEYS[kind]:
-        if key in ("base", "center", "size", "velocity"):
+        if key == "velocity" and key in table:
+            vel = _vector(table, key, prefix, required=False)
+            _norm_at_most(vel, MAX_OBSTACLE_SPEED_MPS, prefix + key, "m/s",
+                          "the obstacles' limit", "speed")
+            if vel[2] != 0.0:
+                raise ScenarioError(f"{prefix}velocity: a box drives on the ground: its down "
+                                    f"component must be 0, got {vel[2]:.6g} m/s")
+        elif key in ("base", "center", "size"):
             if key in table:
-                limit = {"size": MAX_STATIC_SIZE_M, "velocity": MAX_OBSTACLE_SPEED_MPS}.get(
-                    key, MAX_POSITION_M)
+                limit = MAX_STATIC_SIZE_M if key == "size" else MAX_POSITION_M
                 _vector(table, key, prefix, required=False, limit=limit)
         elif key in table:
             _as_float(table[key], prefix + key)

@@ -40,9 +40,10 @@ def warm_kernels(algorithms: Sequence[str] = ("tube-safe",), scenes: bool = True
     algorithms : sequence of str
         Registry names of the laws (``tube``, ``cone``, ``tube-safe``, ...).
     scenes : bool
-        Also fly 0.75 s over a ground towards a lorry driving across (ground
-        segmentation, the structure split and the structure motion kernels;
-        1.3-1.6 s of compilation of the motion kernels alone on a cold cache).
+        Also 0.75 s of scans, hovering 4 m over a ground, of a lorry driving
+        at the vehicle (ground segmentation, the structure split and the
+        structure motion kernels; 1.3-1.6 s of compilation of the motion
+        kernels alone on a cold cache).
 
     Returns
     -------

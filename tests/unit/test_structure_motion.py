@@ -193,6 +193,33 @@ def test_avoider_gives_the_parts_of_a_moving_lorry_its_velocity():
     np.testing.assert_allclose(out.static_velocities, [[0.0, 4.0, 0.0]] * len(parts), atol=0.15)
 
 
+def test_structure_params_validation():
+    with pytest.raises(ValueError, match="motion_min_speed_mps must be below"):
+        StructureParams(motion_min_speed_mps=20.0, motion_max_speed_mps=5.0)
+    with pytest.raises(ValueError, match="motion_min_free_points must be in"):
+        StructureParams(motion_min_free_points=5000)
+    with pytest.raises(ValueError, match="motion_lag_s"):
+        StructureParams(motion_lag_s=10.0)
+    with pytest.raises(ValueError, match="track_motion"):
+        StructureParams(track_motion=1)
+
+
+def test_a_roof_seen_from_above_gets_no_horizontal_shift():
+    # A lorry's flat roof (tilted 1 mm/m), at rest, seen twice with 2 cm of
+    # noise: every normal is near vertical, the horizontal shift is not
+    # observable and the registration gives none (a relative threshold
+    # inverted the noise: 1.5 m, i.e. 3 m/s).
+    rng = np.random.default_rng(11)
+    xy = rng.uniform([0.0, 0.0], [10.0, 2.5], (3000, 2))
+    roof = np.column_stack([xy, 0.001 * xy[:, 0]])
+    reps, tree, normals = _reps_tree(roof)
+    again = roof + rng.normal(0.0, 0.02, roof.shape)
+    src = voxel_centroids(again, SP.motion_voxel_m)[0]
+    reg = register_translation(src, tree, normals, 5.4, SP.motion_trim, horizontal=True)
+    assert reg is not None
+    assert np.linalg.norm(reg[0][:2]) < 0.05 and reg[0][2] == 0.0
+
+
 def test_box_at_time_and_validation():
     b = Box((1.0, 2.0, 3.0), (4.0, 2.0, 2.0), 30.0, (0.5, -1.0, 0.0))
     assert b.moves and b.at(2.0).center == (2.0, 0.0, 3.0)
@@ -233,7 +260,13 @@ def test_scenario_velocity_key_round_trip_and_limits(tmp_path):
     with pytest.raises(ScenarioError, match=r"static\[0\]\.velocity"):
         load_scenario(f)
     f.write_text(_LORRY.format(duration=20.0, velocity="[0.0, 1e6, 0.0]"))
-    with pytest.raises(ScenarioError, match=r"static\[0\]\.velocity"):
+    with pytest.raises(ScenarioError, match=r"static\[0\]\.velocity: speed is above the limit"):
+        load_scenario(f)
+    f.write_text(_LORRY.format(duration=20.0, velocity="[40.0, 40.0, 0.0]"))  # 56.6 m/s
+    with pytest.raises(ScenarioError, match=r"speed 56.5685 m/s is above the limit of 50 m/s"):
+        load_scenario(f)
+    f.write_text(_LORRY.format(duration=20.0, velocity="[0.0, 4.0, 1.0]"))
+    with pytest.raises(ScenarioError, match=r"static\[0\]\.velocity: a box drives on the ground"):
         load_scenario(f)
 
 

@@ -687,3 +687,11 @@ def test_a_moving_box_replays_where_it_was_at_each_scan(tmp_path):
     assert front[1] - front[0] == pytest.approx(3.6, abs=0.1)
     b = rp.build_replay(result, lidar=scen.params.sensor)
     assert "walls, buildings (boxes)" not in b["names"] and "ground" in b["names"]
+    # the 3-D box holds the lorry's points where it was at every scan (drawn,
+    # not clipped): the lorry at t = 0 is beyond the sensor range of every
+    # frame, so a box that ignored its motion would not hold any of them
+    scene = b["figure"]["layout"]["scene"]
+    lo, hi = (np.array([sorted(scene[a]["range"])[i] for a in ("xaxis", "yaxis", "zaxis")])
+              for i in (0, 1))
+    pts = np.vstack([scans[s][hits[s] == -4] for s in idx]) * UP
+    assert len(pts) > 1000 and np.all((pts >= lo - 1e-6) & (pts <= hi + 1e-6))

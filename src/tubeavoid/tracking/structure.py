@@ -72,8 +72,8 @@ _NORMAL_NEIGHBOURS = 8
 """Neighbours of a voxel centroid whose least-variance axis is its normal."""
 _OBSERVABLE = 0.05
 """A direction is constrained when the kept normals' scatter along it is at
-least this fraction of the largest (a plane alone constrains one direction,
-a corner three)."""
+least this fraction of the number of pairs (a plane alone constrains one
+direction, a corner three; a roof seen from above no horizontal one)."""
 
 
 def surface_normals(points: np.ndarray, tree: cKDTree,
@@ -187,10 +187,16 @@ def register_translation(
         a = n.T @ n
         b = n.T @ r
         w, u = np.linalg.eigh(a)
-        inv = np.where(w > _OBSERVABLE * w[-1], 1.0 / np.maximum(w, 1e-300), 0.0)
+        # Constrained: a scatter of at least _OBSERVABLE of the pairs' count (the
+        # trace of the unprojected n n^T), absolute: a roof seen from above has
+        # near-vertical normals, whose horizontal parts are only noise.
+        inv = np.where(w > _OBSERVABLE * ok.size, 1.0 / np.maximum(w, 1e-300), 0.0)
         step = u @ (inv * (u.T @ b))
+        norm = float(np.sqrt(step @ step))
+        if norm > max_pair_m:
+            step = step * (max_pair_m / norm)
         shift = shift + step
-        if float(np.sqrt(step @ step)) < _ICP_TOLERANCE_M:
+        if norm < _ICP_TOLERANCE_M:
             break
     dist = target.query(source + shift, distance_upper_bound=max_pair_m)[0]
     return shift, float(np.mean(np.minimum(dist, max_pair_m)))
@@ -224,9 +230,13 @@ def _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el) -> tuple:  # pra
     dy = points[i, 1] - origin[1]
     dz = points[i, 2] - origin[2]
     r = math.sqrt(dx * dx + dy * dy + dz * dz)
-    ia = min(int((_atan2_deg(dy, dx) + 180.0) / az_res_deg), n_az - 1)
-    ie = min(int((_atan2_deg(-dz, math.sqrt(dx * dx + dy * dy)) + 90.0) / el_res_deg), n_el - 1)
-    return r, max(ie, 0), max(ia, 0)
+    # Bins centred on the sensor's rays (azimuth k * res from -180, elevation
+    # -90 + j * res, tubeavoid.world.lidar): a ray on a bin edge would fall in
+    # either bin by rounding and leave holes.
+    ia = int(math.floor((_atan2_deg(dy, dx) + 180.0) / az_res_deg + 0.5)) % n_az
+    ie = int(math.floor((_atan2_deg(-dz, math.sqrt(dx * dx + dy * dy)) + 90.0) / el_res_deg
+                        + 0.5))
+    return r, min(max(ie, 0), n_el - 1), ia
 
 
 @njit(cache=True)
@@ -311,7 +321,8 @@ class _Scan:
 
 
 def _grid_size(az_res_deg: float, el_res_deg: float) -> tuple[int, int]:
-    return int(math.ceil(360.0 / az_res_deg)), int(math.ceil(180.0 / el_res_deg)) + 1
+    """(azimuth columns, elevation rows) of the depth image, as the LiDAR's ray grid."""
+    return max(int(round(360.0 / az_res_deg)), 1), int(round(180.0 / el_res_deg)) + 1
 
 
 def seen_through(
@@ -384,12 +395,12 @@ class StructureMotion:
         self._moving = []
 
     def _reference(self, time_s: float) -> _Scan | None:
-        """The kept scan whose age is closest to the lag, if at least half of it."""
+        """The kept scan with structure whose age is closest to the lag, if at least half of it."""
         lag = self.params.motion_lag_s
         best, best_err = None, np.inf
         for scan in self._history:
             age = time_s - scan.time_s
-            if age >= 0.5 * lag - 1e-9 and abs(age - lag) < best_err:
+            if scan.points is not None and age >= 0.5 * lag - 1e-9 and abs(age - lag) < best_err:
                 best, best_err = scan, abs(age - lag)
         return best
 
@@ -401,6 +412,40 @@ class StructureMotion:
         origin: np.ndarray | None = None,
     ) -> np.ndarray:
         """Velocity of each structure cluster of a scan, then remember the scan.
+
+        :meth:`measure` then :meth:`commit`; see :meth:`measure` for the
+        parameters. Returns the velocities, shape (len(clusters), 3), NED, m/s.
+        """
+        velocities, pending = self.measure(time_s, clusters, points, origin)
+        self.commit(pending)
+        return velocities
+
+    def commit(self, pending: tuple) -> None:
+        """Remember a measured scan (the second value of :meth:`measure`).
+
+        Parameters
+        ----------
+        pending : tuple
+            As returned by :meth:`measure`; nothing changes before this call,
+            so a caller whose own update fails afterwards can drop it.
+        """
+        now, velocities = pending
+        if not self.params.track_motion:
+            return
+        self._moving = [v for v in velocities if v.any()]
+        keep_from = now.time_s - 1.5 * self.params.motion_lag_s
+        while self._history and self._history[0].time_s < keep_from:
+            self._history.popleft()
+        self._history.append(now)
+
+    def measure(
+        self,
+        time_s: float,
+        clusters: Sequence[np.ndarray],
+        points: np.ndarray | None = None,
+        origin: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple]:
+        """Velocity of each structure cluster of a scan, without remembering it.
 
         Parameters
         ----------
@@ -417,14 +462,16 @@ class StructureMotion:
 
         Returns
         -------
-        ndarray, shape (len(clusters), 3)
+        velocities : ndarray, shape (len(clusters), 3)
             Velocity of each cluster, NED, m/s: zero when it is at rest or
             its motion cannot be told.
+        pending : tuple
+            The scan to remember, for :meth:`commit`.
         """
         p = self.params
         out = np.zeros((len(clusters), 3))
         if not p.track_motion:
-            return out
+            return out, (_Scan(time_s, ()), out)
         ref = self._reference(time_s)
         if clusters and points is not None and origin is not None:
             # Copies: the caller may reuse its buffers for the next scan.
@@ -446,8 +493,8 @@ class StructureMotion:
             for k, cluster in enumerate(now.clusters):
                 # A structure that moved stands now where the earlier scan saw
                 # through; one at rest stands where the earlier rays ended on it.
-                # This test comes first: it is cheap, and structure at rest never
-                # reaches the registration.
+                # This test comes first: it is cheap, and structure at rest rarely
+                # reaches the registration (never, on the urban flights measured).
                 free, known = _free_count(_thinned(cluster, _MAX_FREE_POINTS), ref.origin, img,
                                           az, el, n_az, n_el, p.motion_free_tolerance_m)
                 if free < p.motion_min_free_points or free < p.motion_free_fraction * known:
@@ -471,9 +518,4 @@ class StructureMotion:
                 speed = float(np.sqrt(velocity @ velocity))
                 if p.motion_min_speed_mps <= speed <= p.motion_max_speed_mps:
                     out[k] = velocity
-        self._moving = [v for v in out if v.any()]
-        keep_from = time_s - 1.5 * p.motion_lag_s
-        while self._history and self._history[0].time_s < keep_from:
-            self._history.popleft()
-        self._history.append(now)
-        return out
+        return out, (now, out)

@@ -756,8 +756,8 @@ def _scene_box(result: RunResult, shown: np.ndarray, ticks: np.ndarray,
     ground below each frame's position within the sensor range of it, and of
     each cylinder or box within the sensor range of a frame's position, its
     bounding box cut to that position's cube of half-side the sensor range
-    (so that a long wall or a far ground does not widen the box); the static
-    traces are clipped to the box.
+    (so that a long wall or a far ground does not widen the box; a moving box
+    where it was at that frame); the static traces are clipped to the box.
     """
     parts = [result.position[ticks], result.goal[None, :]]
     for j in shown:
@@ -769,6 +769,16 @@ def _scene_box(result: RunResult, shown: np.ndarray, ticks: np.ndarray,
     reach = result.sensor_range_m
     at = result.position[ticks]
     for prim in statics:
+        if isinstance(prim, Box) and prim.moves:
+            # a moving box (no mesh, its points show it): where it was at each
+            # frame within the sensor range of the vehicle then
+            for k, q in zip(ticks.tolist(), at, strict=True):
+                moved = prim.at(float(result.t[k]))
+                if float(moved.signed_distance(q)[0]) <= reach:
+                    v = box_mesh(moved)[0]
+                    parts += [np.maximum(v.min(axis=0), q - reach),
+                              np.minimum(v.max(axis=0), q + reach)]
+            continue
         near = at[prim.signed_distance(at) <= reach]
         if not near.size:
             continue

@@ -391,11 +391,23 @@ class Box:
 
     @property
     def moves(self) -> bool:
-        """The box has a non-zero velocity."""
+        """The box has a non-zero velocity (NED, m/s)."""
         return any(v != 0.0 for v in self.velocity)
 
     def at(self, time_s: float) -> Box:
-        """The box at ``time_s`` (s): centre moved by ``velocity * time_s``; itself at rest."""
+        """The box at a time.
+
+        Parameters
+        ----------
+        time_s : float
+            Time, s.
+
+        Returns
+        -------
+        Box
+            Centre moved by ``velocity * time_s`` (NED, m), same size and yaw;
+            the box itself when it is at rest.
+        """
         if not self.moves:
             return self
         c = tuple(c + v * time_s for c, v in zip(self.center, self.velocity, strict=True))
@@ -584,7 +596,18 @@ def statics_at(statics: Sequence[StaticPrimitive], time_s: float) -> tuple[Stati
 
 
 def any_moving(statics: Sequence[StaticPrimitive] | None) -> bool:
-    """Some primitive of ``statics`` moves (a box with a velocity)."""
+    """Whether some primitive moves.
+
+    Parameters
+    ----------
+    statics : sequence of GroundPlane, Cylinder or Box, or None
+        A static world.
+
+    Returns
+    -------
+    bool
+        True when a box of ``statics`` has a non-zero velocity.
+    """
     return bool(statics) and any(isinstance(s, Box) and s.moves for s in statics)
 
 
