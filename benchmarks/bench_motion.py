@@ -58,18 +58,21 @@ def main() -> None:
     recs = [bench_scan.record(name, "tube-safe") for name in ("urban-0", "lorry")]
     warm_kernels(("tube-safe",))
     acc = [0.0]
-    update = StructureMotion.update
+    saved = {name: getattr(StructureMotion, name) for name in ("measure", "commit")}
 
-    def timed(self, *a, **k):
-        t0 = time.perf_counter()
-        try:
-            return update(self, *a, **k)
-        finally:
-            acc[0] += time.perf_counter() - t0
+    def timer(fn):
+        def timed(self, *a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(self, *a, **k)
+            finally:
+                acc[0] += time.perf_counter() - t0
+        return timed
 
-    StructureMotion.update = timed
+    for name, fn in saved.items():  # Avoider.step calls measure, then commit
+        setattr(StructureMotion, name, timer(fn))
     print("\nper scan, ms: median / p99 / max (least of the repeats per scan)")
-    print(f"{'recording':>10} {'motion':>6} | {'step':>22} | {'StructureMotion.update':>22}")
+    print(f"{'recording':>10} {'motion':>6} | {'step':>22} | {'structure motion':>22}")
     for rec in recs:
         runs: dict[bool, list] = {True: [], False: []}
         for _ in range(args.repeat):
@@ -80,7 +83,8 @@ def main() -> None:
             st = np.min([r[1] for r in runs[m]], axis=0)
             print(f"{rec['scenario']:>10} {'on' if m else 'off':>6} | {_three(tot):>22}"
                   f" | {_three(st):>22}")
-    StructureMotion.update = update
+    for name, fn in saved.items():
+        setattr(StructureMotion, name, fn)
     print(f"\nload average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -177,7 +177,8 @@ class _Stages:
         self._wrap(pipeline_mod, "cluster_points", "cluster")
         self._wrap(pipeline_mod, "_grouped_spheres", "fits")
         self._wrap(manager_mod, "associate", "assoc")
-        self._wrap(StructureMotion, "update", "motion")
+        self._wrap(StructureMotion, "measure", "motion")  # Avoider.step: measure, commit
+        self._wrap(StructureMotion, "commit", "motion")
         return self
 
     def __exit__(self, *exc) -> None:

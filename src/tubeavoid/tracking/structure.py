@@ -56,6 +56,10 @@ converges in 2-4; from rest, a 2 m shift in 5-8."""
 _ICP_TOLERANCE_M = 5e-3
 """ICP stops when the translation changes by less than this, m (0.01 m/s
 over the 0.5 s lag)."""
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""numba fastmath flags of the depth-image kernels: reciprocal, contraction and
+reassociation (about twice as fast), but not "ninf"/"nnan": the test compares
+with inf (a bin without a return)."""
 _MAX_SOURCE = 300
 """Most voxel centroids of a cluster that the registration moves (every k-th
 beyond): its cost per iteration is one tree query of these."""
@@ -202,7 +206,7 @@ def register_translation(
     return shift, float(np.mean(np.minimum(dist, max_pair_m)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=_FAST)
 def _atan2_deg(y: float, x: float) -> float:  # pragma: no cover - numba
     """atan2 in degrees, within 1e-3 degrees (a polynomial: 4x cheaper than libm
     here). The bins of the earlier and the current points use the same one."""
@@ -223,23 +227,23 @@ def _atan2_deg(y: float, x: float) -> float:  # pragma: no cover - numba
     return a * (180.0 / math.pi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=_FAST)
 def _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el) -> tuple:  # pragma: no cover
     """Range (m; 0 at the origin) and (elevation row, azimuth column) of point i from origin."""
     dx = points[i, 0] - origin[0]
     dy = points[i, 1] - origin[1]
     dz = points[i, 2] - origin[2]
-    r = math.sqrt(dx * dx + dy * dy + dz * dz)
+    h2 = dx * dx + dy * dy
+    r = math.sqrt(h2 + dz * dz)
     # Bins centred on the sensor's rays (azimuth k * res from -180, elevation
     # -90 + j * res, tubeavoid.world.lidar): a ray on a bin edge would fall in
     # either bin by rounding and leave holes.
-    ia = int(math.floor((_atan2_deg(dy, dx) + 180.0) / az_res_deg + 0.5)) % n_az
-    ie = int(math.floor((_atan2_deg(-dz, math.sqrt(dx * dx + dy * dy)) + 90.0) / el_res_deg
-                        + 0.5))
+    ia = int(math.floor((_atan2_deg(dy, dx) + 180.0) * (1.0 / az_res_deg) + 0.5)) % n_az
+    ie = int(math.floor((_atan2_deg(-dz, math.sqrt(h2)) + 90.0) * (1.0 / el_res_deg) + 0.5))
     return r, min(max(ie, 0), n_el - 1), ia
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _depth_image(points, origin, az_res_deg, el_res_deg, n_az, n_el):  # pragma: no cover - numba
     """Nearest return per (elevation, azimuth) bin seen from ``origin`` (inf: none), m."""
     img = np.full(n_el * n_az, np.inf)
@@ -253,7 +257,7 @@ def _depth_image(points, origin, az_res_deg, el_res_deg, n_az, n_el):  # pragma:
     return img
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _free_count(points, origin, img, az_res_deg, el_res_deg, n_az, n_el,
                 tolerance_m):  # pragma: no cover - numba
     """(free, known) of ``points`` against a depth image (see :func:`seen_through`)."""
@@ -311,13 +315,6 @@ class _Scan:
             self.cluster_reps[k] = voxel_centroids(c, self.voxel_m)[0]
         return self.cluster_reps[k]
 
-    def depth(self, az_res_deg: float, el_res_deg: float) -> np.ndarray:
-        """Nearest return per direction bin of every point of the scan, built on first use."""
-        if self.image is None:
-            n_az, n_el = _grid_size(az_res_deg, el_res_deg)
-            self.image = _depth_image(self.points, self.origin, az_res_deg, el_res_deg,
-                                      n_az, n_el)
-        return self.image
 
 
 def _grid_size(az_res_deg: float, el_res_deg: float) -> tuple[int, int]:
@@ -400,7 +397,7 @@ class StructureMotion:
         best, best_err = None, np.inf
         for scan in self._history:
             age = time_s - scan.time_s
-            if scan.points is not None and age >= 0.5 * lag - 1e-9 and abs(age - lag) < best_err:
+            if scan.image is not None and age >= 0.5 * lag - 1e-9 and abs(age - lag) < best_err:
                 best, best_err = scan, abs(age - lag)
         return best
 
@@ -474,17 +471,21 @@ class StructureMotion:
             return out, (_Scan(time_s, ()), out)
         ref = self._reference(time_s)
         if clusters and points is not None and origin is not None:
-            # Copies: the caller may reuse its buffers for the next scan.
+            # The scan is kept as its depth image (built now, from the caller's
+            # buffer: no copy of every return) and copies of its clusters.
+            org = np.array(origin, dtype=np.float64).reshape(3)
             now = _Scan(time_s, tuple(np.array(c, dtype=np.float64) for c in clusters),
-                        np.array(points, dtype=np.float64),
-                        np.array(origin, dtype=np.float64).reshape(3), p.motion_voxel_m)
+                        None, org, p.motion_voxel_m)
+            now.image = _depth_image(np.ascontiguousarray(points, dtype=np.float64), org,
+                                     float(self._res[0]), float(self._res[1]),
+                                     *_grid_size(*self._res))
         else:
             now = _Scan(time_s, ())
-        if ref is not None and ref.points is not None and now.clusters:
+        if ref is not None and ref.image is not None and now.clusters:
             dt = time_s - ref.time_s
             az, el = self._res
             n_az, n_el = _grid_size(az, el)
-            img = ref.depth(az, el)
+            img = ref.image
             max_pair = p.motion_max_speed_mps * dt + 2.0 * p.motion_voxel_m
             # Start from rest, and from every velocity measured on the previous
             # scan: a face sliding along itself pairs at rest as well as at its
