@@ -51,8 +51,8 @@ from tubeavoid.perception.split import voxel_centroids
 __all__ = ["StructureMotion", "register_translation", "seen_through", "surface_normals"]
 
 _ICP_ITERATIONS = 10
-"""Most ICP iterations: from the previous scan's velocity a moving lorry
-converges in 2-4; from rest, a 2 m shift in 5-8."""
+"""Most ICP iterations: a cap; starting from the previous scan's velocity a
+moving lorry needs a few, from rest a shift of metres more."""
 _ICP_TOLERANCE_M = 5e-3
 """ICP stops when the translation changes by less than this, m (0.01 m/s
 over the 0.5 s lag)."""
@@ -289,9 +289,8 @@ def _free_count(points, origin, img, az_res_deg, el_res_deg, n_az, n_el,
 class _Scan:
     time_s: float
     clusters: tuple[np.ndarray, ...]
-    points: np.ndarray | None = None
     origin: np.ndarray | None = None
-    voxel_m: float = 0.2
+    voxel_m: float = 0.0  # the voxel edge of ``voxels``; unused without clusters
     reps: np.ndarray | None = field(default=None)
     cluster_reps: dict = field(default_factory=dict)
     tree: cKDTree | None = field(default=None)
@@ -316,7 +315,6 @@ class _Scan:
         return self.cluster_reps[k]
 
 
-
 def _grid_size(az_res_deg: float, el_res_deg: float) -> tuple[int, int]:
     """(azimuth columns, elevation rows) of the depth image, as the LiDAR's ray grid."""
     return max(int(round(360.0 / az_res_deg)), 1), int(round(180.0 / el_res_deg)) + 1
@@ -332,12 +330,13 @@ def seen_through(
 ) -> tuple[int, int]:
     """How many of ``points`` lay in free space on an earlier scan.
 
-    A point was in free space when the earlier scan's nearest return in its
-    direction and the 8 directions around it (seen from the earlier sensor
-    origin, binned at the sensor's resolution) lies more than
+    A point was in free space when the earlier rays in its direction and in
+    the 8 directions around it (seen from the earlier sensor origin, bins of
+    the sensor's resolution centred on its rays) all returned from more than
     ``tolerance_m`` beyond it: rays passed through where the point is now.
-    A direction without an earlier return (beyond range, or hidden) tells
-    nothing.
+    A point whose own direction had no earlier return is not known; a
+    neighbour without a return makes a known point not free (the ray may
+    have been blocked without a return, at grazing incidence).
 
     Parameters
     ----------
@@ -383,6 +382,7 @@ class StructureMotion:
                  el_res_deg: float = 0.5) -> None:
         self.params = params
         self._res = (az_res_deg, el_res_deg)
+        self._grid = _grid_size(az_res_deg, el_res_deg)  # (azimuth columns, elevation rows)
         self._history: deque[_Scan] = deque()
         self._moving: list[np.ndarray] = []
 
@@ -474,17 +474,16 @@ class StructureMotion:
             # The scan is kept as its depth image (built now, from the caller's
             # buffer: no copy of every return) and copies of its clusters.
             org = np.array(origin, dtype=np.float64).reshape(3)
+            image = _depth_image(np.ascontiguousarray(points, dtype=np.float64), org,
+                                 float(self._res[0]), float(self._res[1]), *self._grid)
             now = _Scan(time_s, tuple(np.array(c, dtype=np.float64) for c in clusters),
-                        None, org, p.motion_voxel_m)
-            now.image = _depth_image(np.ascontiguousarray(points, dtype=np.float64), org,
-                                     float(self._res[0]), float(self._res[1]),
-                                     *_grid_size(*self._res))
+                        org, p.motion_voxel_m, image=image)
         else:
             now = _Scan(time_s, ())
-        if ref is not None and ref.image is not None and now.clusters:
+        if ref is not None and now.clusters:  # a reference always has its depth image
             dt = time_s - ref.time_s
             az, el = self._res
-            n_az, n_el = _grid_size(az, el)
+            n_az, n_el = self._grid
             img = ref.image
             max_pair = p.motion_max_speed_mps * dt + 2.0 * p.motion_voxel_m
             # Start from rest, and from every velocity measured on the previous
