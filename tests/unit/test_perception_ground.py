@@ -209,7 +209,7 @@ def test_params_validation():
 
 
 def test_compiled_passes_equal_their_numpy_formulas_bit_for_bit():
-    from tubeavoid.perception.ground import _band_points, _best_hypothesis, _ground_mask
+    from tubeavoid.perception.ground import _best_hypothesis, _centred_band, _ground_mask
 
     rng = np.random.default_rng(5)
     p = rng.uniform(-10.0, 10.0, (3000, 3))
@@ -236,11 +236,59 @@ def test_compiled_passes_equal_their_numpy_formulas_bit_for_bit():
     assert below == np.count_nonzero(h < -h_max)
     mask0, _, _ = _ground_mask(p, n, d, h_max, np.zeros(0), 0.0, res)
     np.testing.assert_array_equal(mask0, h <= h_max)
-    cols = _band_points(np.ascontiguousarray(p.T), n, d, 0.25)
-    np.testing.assert_array_equal(cols, p[np.abs(h) <= 0.25].T)
+    cols = np.ascontiguousarray(p[np.abs(h) <= 0.25].T)  # as the band was gathered
+    assert cols.shape[1] >= 500
+    q, c = _centred_band(np.ascontiguousarray(p.T), n, d, 0.25)
+    np.testing.assert_array_equal(c, cols.mean(axis=1))
+    np.testing.assert_array_equal(q, cols - cols.mean(axis=1)[:, None])
     normals = np.vstack([n, [0.0, 0.0, -1.0], [0.1, 0.0, -0.995]])
     offsets = np.array([d, 2.0, 4.0])
     hk = p @ normals.T + offsets
     score = np.count_nonzero(np.abs(hk) <= 0.25, axis=0)
     score = score - 4.0 * np.count_nonzero(hk < -0.25, axis=0)
     assert _best_hypothesis(p, normals, offsets, 0.25, 4.0) == int(np.argmax(score)) == 0
+
+
+def test_step1_and_refinement_kernels_equal_numpy_bit_for_bit():
+    from tubeavoid.perception.ground import (
+        _gather_rows_t,
+        _height_seeds,
+        _hypotheses,
+        _pairwise_sum,
+    )
+
+    rng = np.random.default_rng(11)
+    # numpy's pairwise sum, across the block size (128) and its halvings.
+    for n in (0, 1, 7, 8, 9, 127, 128, 129, 255, 1000, 8191, 8192, 8193, 40001):
+        a = rng.normal(size=n + 3) * 10.0 ** rng.uniform(-3.0, 3.0, n + 3)
+        assert _pairwise_sum(a, 2, n) == np.sum(a[2 : 2 + n])
+    s = rng.uniform(-20.0, 20.0, (1024, 3))
+    s[:900, 2] = 3.0 + rng.normal(0.0, 0.02, 900)  # a flat ground 3 m below
+    tri = s[rng.integers(0, s.shape[0], (64, 3))]
+    tri[5, 2] = tri[5, 0]  # a degenerate triplet (zero normal): dropped
+    cos_tilt = math.cos(math.radians(12.0))
+    seeds = np.array([2.9, 3.1])
+    normals, offsets = _hypotheses(tri, cos_tilt, seeds)
+    # The numpy formulation of step 1.
+    nn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.sqrt(np.einsum("ij,ij->i", nn, nn))
+    ok = norm > 1e-9
+    nn = nn[ok] / norm[ok, None]
+    nn *= np.where(nn[:, 2] > 0.0, -1.0, 1.0)[:, None]
+    keep = -nn[:, 2] >= cos_tilt
+    want_off = -np.einsum("ij,ij->i", nn[keep], tri[ok][keep, 0])
+    want_n = np.vstack([nn[keep], np.tile([0.0, 0.0, -1.0], (2, 1))])
+    assert not ok[5] and 10 <= int(keep.sum()) < 63
+    np.testing.assert_array_equal(normals, want_n)
+    np.testing.assert_array_equal(offsets, np.concatenate([want_off, seeds]))
+    # Histogram seeds: numpy.histogram's bins over the same edges.
+    z = s[:, 2]
+    edges = np.arange(z.min(), z.max() + 1.0, 0.5)
+    counts, _ = np.histogram(z, bins=edges)
+    densest = int(np.argmax(counts))
+    lowest = int(np.flatnonzero(counts >= 0.1 * counts[densest])[-1])
+    want = 0.5 * (edges[[densest, lowest]] + edges[[densest + 1, lowest + 1]])
+    np.testing.assert_array_equal(_height_seeds(z, edges), want)
+    assert abs(want[0] - 3.0) <= 0.5  # the densest bin holds the ground
+    idx = rng.integers(0, s.shape[0], 500)
+    np.testing.assert_array_equal(_gather_rows_t(s, idx), s[idx].T)

@@ -24,10 +24,13 @@ The remaining points go to clustering; the plane is the floor for guidance.
    ``max_below_fraction`` of that number lie farther than ``max_height_m`` below
    it, and the sensor (when given) is above it. Otherwise: no ground.
 
-The passes over the points (the scores of step 2, the bands of step 3, the
-mask of step 4) are compiled (numba, cached), one loop each; the subsamples,
-the histogram and the plane fits stay numpy calls, so the result is bit for
-bit that of the numpy formulation.
+The passes over the points are compiled (numba, cached), one loop each: the
+hypotheses and the histogram seeds of step 1, the scores of step 2, the
+gather of the refinement subsample and each band with its mean (numpy's
+pairwise sum) of step 3, the mask of step 4. Each forms its values in the
+order numpy forms them, and the random draws, the bin edges, the covariance
+products and the eigenvectors stay numpy calls, so the result is bit for bit
+that of the numpy formulation (``tests/unit/test_perception_ground.py``).
 
 Randomness comes from a ``numpy.random.Generator`` seeded with
 ``params.seed`` at every call (or the one passed in): the same points give
@@ -156,25 +159,6 @@ def _best_hypothesis(s: np.ndarray, normals: np.ndarray, offsets: np.ndarray, ba
 
 
 @njit(cache=True)
-def _band_points(r_t: np.ndarray, n: np.ndarray, d: float, width: float) -> np.ndarray:
-    """Columns of ``r_t`` (rows x, y, z; NED, m) within ``width`` of the plane
-    ``n . p + d = 0``, gathered in order, (3, K)."""
-    m = r_t.shape[1]
-    keep = np.empty(m, dtype=np.int64)
-    k = 0
-    for i in range(m):
-        h = _height(r_t[0, i], r_t[1, i], r_t[2, i], n, d)
-        if abs(h) <= width:
-            keep[k] = i
-            k += 1
-    out = np.empty((3, k))
-    for j in range(k):
-        i = keep[j]
-        out[0, j], out[1, j], out[2, j] = r_t[0, i], r_t[1, i], r_t[2, i]
-    return out
-
-
-@njit(cache=True)
 def _ground_mask(p: np.ndarray, n: np.ndarray, d: float, h_max: float, o: np.ndarray,
                  h_o: float, max_residual: float) -> tuple[np.ndarray, int, int]:  # fmt: skip
     """Step 4 in one pass over the points ``p`` (N, 3; NED, m): the ground mask
@@ -201,11 +185,193 @@ def _ground_mask(p: np.ndarray, n: np.ndarray, d: float, h_max: float, o: np.nda
     return mask, inliers, below
 
 
-def _tls_plane(cols: np.ndarray) -> tuple[np.ndarray, float]:
-    """Total-least-squares plane of points given as rows x, y, z (shape (3, M)):
-    (unit normal up, offset)."""
-    c = cols.mean(axis=1)
-    q = cols - c[:, None]
+@njit(cache=True)
+def _hypotheses(tri: np.ndarray, cos_tilt: float, seeds_z: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Step 1 in one pass: the planes ``n . p + d = 0`` through the point
+    triplets ``tri`` (H, 3, 3; NED, m) whose unit normal, turned up
+    (``n_z < 0``), is within ``acos(cos_tilt)`` of the vertical, then the
+    horizontal planes at the heights ``seeds_z`` (NED z, m): (normals (K, 3),
+    offsets (K,)). Each value is formed as numpy's ``cross``, ``einsum``
+    ((x^2 + z^2) + y^2), division and sign flip form it, so the planes are
+    bit for bit those of the numpy formulation."""
+    h = tri.shape[0]
+    normals = np.empty((h + seeds_z.size, 3))
+    offsets = np.empty(h + seeds_z.size)
+    k = 0
+    for t in range(h):
+        a0 = tri[t, 1, 0] - tri[t, 0, 0]
+        a1 = tri[t, 1, 1] - tri[t, 0, 1]
+        a2 = tri[t, 1, 2] - tri[t, 0, 2]
+        b0 = tri[t, 2, 0] - tri[t, 0, 0]
+        b1 = tri[t, 2, 1] - tri[t, 0, 1]
+        b2 = tri[t, 2, 2] - tri[t, 0, 2]
+        c0 = a1 * b2 - a2 * b1
+        c1 = a2 * b0 - a0 * b2
+        c2 = a0 * b1 - a1 * b0
+        norm = math.sqrt((c0 * c0 + c2 * c2) + c1 * c1)
+        if not norm > 1e-9:
+            continue
+        c0, c1, c2 = c0 / norm, c1 / norm, c2 / norm
+        sign = -1.0 if c2 > 0.0 else 1.0
+        c0, c1, c2 = c0 * sign, c1 * sign, c2 * sign
+        if not -c2 >= cos_tilt:
+            continue
+        normals[k, 0], normals[k, 1], normals[k, 2] = c0, c1, c2
+        offsets[k] = -((c0 * tri[t, 0, 0] + c2 * tri[t, 0, 2]) + c1 * tri[t, 0, 1])
+        k += 1
+    for j in range(seeds_z.size):
+        normals[k, 0], normals[k, 1], normals[k, 2] = 0.0, 0.0, -1.0
+        offsets[k] = seeds_z[j]  # height = -z + z_seed
+        k += 1
+    return normals[:k], offsets[:k]
+
+
+@njit(cache=True)
+def _height_seeds(z: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Heights (NED z, m) of the two horizontal seeds of step 1: the centres of
+    the densest bin of the histogram of ``z`` over the bin ``edges`` and of
+    the lowest bin (largest z) holding at least a tenth of its count. Bins
+    are those of ``numpy.histogram`` with these edges (half-open, the last
+    one closed)."""
+    nb = edges.size - 1
+    counts = np.zeros(nb, dtype=np.int64)
+    last = edges[nb]
+    for i in range(z.size):
+        v = z[i]
+        if v < edges[0] or v > last:
+            continue
+        b = nb - 1 if v == last else np.searchsorted(edges, v, side="right") - 1
+        counts[b] += 1
+    densest = 0
+    for b in range(nb):
+        if counts[b] > counts[densest]:
+            densest = b
+    lowest = densest
+    for b in range(nb):
+        if counts[b] >= 0.1 * counts[densest]:
+            lowest = b
+    out = np.empty(2)
+    out[0] = 0.5 * (edges[densest] + edges[densest + 1])
+    out[1] = 0.5 * (edges[lowest] + edges[lowest + 1])
+    return out
+
+
+@njit(cache=True)
+def _gather_rows_t(p: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Rows ``idx`` of ``p`` (N, 3) as columns, (3, K): ``p[idx].T``, contiguous."""
+    out = np.empty((3, idx.size))
+    for j in range(idx.size):
+        i = idx[j]
+        out[0, j], out[1, j], out[2, j] = p[i, 0], p[i, 1], p[i, 2]
+    return out
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's sum of a block of at most 128 values ``a[lo:lo + n]``: in 8
+    accumulators, then the rest in turn."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    m = n - n % 8
+    while i < m:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """``numpy.sum`` of ``a[lo:lo + n]`` (contiguous float64) in numpy's own
+    order, so bit for bit equal: blocks of at most 128 (:func:`_block_sum`),
+    longer runs halved (the first half a multiple of 8) and the two sums
+    added. numpy recurses; this walks the same tree with an explicit stack
+    (a recursive numba function cannot be cached)."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    s_lo = np.empty(64, dtype=np.int64)
+    s_n = np.empty(64, dtype=np.int64)
+    s_left = np.empty(64)
+    s_right = np.zeros(64, dtype=np.bool_)  # the left half is summed: on the right one
+    top = 0
+    s_lo[0], s_n[0] = lo, n
+    while True:
+        cl, cn = s_lo[top], s_n[top]
+        if cn > 128 and not s_right[top]:
+            n2 = cn // 2
+            n2 -= n2 % 8
+            top += 1
+            s_lo[top], s_n[top], s_right[top] = cl, n2, False
+            continue
+        v = _block_sum(a, cl, cn)
+        # Hand the sum up: a left half waits for its right one, a right
+        # half completes its parent.
+        top -= 1
+        while top >= 0:
+            if not s_right[top]:
+                s_left[top], s_right[top] = v, True
+                n2 = s_n[top] // 2
+                n2 -= n2 % 8
+                s_lo[top + 1], s_n[top + 1], s_right[top + 1] = s_lo[top] + n2, s_n[top] - n2, False
+                top += 1
+                break
+            v = s_left[top] + v
+            top -= 1
+        if top < 0:
+            return v
+
+
+@njit(cache=True)
+def _centred_band(r_t: np.ndarray, n: np.ndarray, d: float, width: float
+                  ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Step 3's band: the columns of ``r_t`` (rows x, y, z; NED, m) within
+    ``width`` of the plane ``n . p + d = 0``, gathered in order, and their
+    mean c (3,): (columns minus c (3, K), c). The mean is numpy's
+    (``cols.mean(axis=1)``, pairwise), so the result is bit for bit that of
+    the numpy formulation."""
+    m = r_t.shape[1]
+    keep = np.empty(m, dtype=np.int64)
+    k = 0
+    for i in range(m):
+        h = _height(r_t[0, i], r_t[1, i], r_t[2, i], n, d)
+        if abs(h) <= width:
+            keep[k] = i
+            k += 1
+    out = np.empty((3, k))
+    for j in range(k):
+        i = keep[j]
+        out[0, j], out[1, j], out[2, j] = r_t[0, i], r_t[1, i], r_t[2, i]
+    c = np.empty(3)
+    if k == 0:
+        return out, c
+    for a in range(3):
+        c[a] = _pairwise_sum(out[a], 0, k) / k
+        for j in range(k):
+            out[a, j] -= c[a]
+    return out, c
+
+
+def _tls_plane(q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
+    """Total-least-squares plane of points given as rows x, y, z centred on their
+    mean ``c`` (``q``: shape (3, M)): (unit normal up, offset)."""
     cov = np.empty((3, 3))
     for i in range(3):
         for j in range(i, 3):
@@ -265,37 +431,28 @@ def segment_ground(
 
     # 1. Hypotheses, scored on a subsample.
     s = p if n <= params.sample_points else p[rng.integers(0, n, params.sample_points)]
+    s = np.ascontiguousarray(s)
     tri = s[rng.integers(0, s.shape[0], (params.ransac_hypotheses, 3))]
-    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.sqrt(np.einsum("ij,ij->i", normals, normals))
-    ok = norm > 1e-9
-    normals = normals[ok] / norm[ok, None]
-    normals *= np.where(normals[:, 2] > 0.0, -1.0, 1.0)[:, None]  # up: n_z < 0
-    keep = -normals[:, 2] >= cos_tilt
-    normals = normals[keep]
-    offsets = -np.einsum("ij,ij->i", normals, tri[ok][keep, 0])
     # Height histogram (NED z) of the subsample: two horizontal seeds.
     z = s[:, 2]
-    counts, edges = np.histogram(z, bins=np.arange(z.min(), z.max() + 4.0 * band, 2.0 * band))
-    densest = int(np.argmax(counts))
-    lowest = int(np.flatnonzero(counts >= 0.1 * counts[densest])[-1])  # largest z
-    seeds_z = 0.5 * (edges[[densest, lowest]] + edges[[densest + 1, lowest + 1]])
-    normals = np.vstack([normals, np.tile([0.0, 0.0, -1.0], (2, 1))])
-    offsets = np.concatenate([offsets, seeds_z])  # height = -z + z_seed
+    edges = np.arange(z.min(), z.max() + 4.0 * band, 2.0 * band)
+    normals, offsets = _hypotheses(tri, cos_tilt, _height_seeds(z, edges))
 
     # 2. Scores: support minus a penalty for the points below.
-    best = _best_hypothesis(np.ascontiguousarray(s), normals, offsets, band, _BELOW_WEIGHT)
+    best = _best_hypothesis(s, normals, offsets, band, _BELOW_WEIGHT)
     nrm, off = normals[best], float(offsets[best])
 
     # 3. Refinement by total least squares.
-    r = p if n <= params.refine_points else p[rng.integers(0, n, params.refine_points)]
-    r_t = np.ascontiguousarray(r.T)  # rows x, y, z: contiguous gathers
+    if n <= params.refine_points:
+        r_t = np.ascontiguousarray(p.T)  # rows x, y, z: contiguous gathers
+    else:
+        r_t = _gather_rows_t(p, rng.integers(0, n, params.refine_points))
     for k in range(params.refine_iterations + 1):
         width = band if k < params.refine_iterations else h_max
-        cols = _band_points(r_t, np.ascontiguousarray(nrm), off, width)
-        if cols.shape[1] < 3:
+        q, c = _centred_band(r_t, np.ascontiguousarray(nrm), off, width)
+        if q.shape[1] < 3:
             return _no_ground(n)
-        nrm, off = _tls_plane(cols)
+        nrm, off = _tls_plane(q, c)
 
     # 4. Acceptance, then the ground points.
     if -nrm[2] < cos_tilt:
