@@ -205,3 +205,22 @@ def test_group_by_label_is_a_stable_sort_by_label(seed, n_labels, sparse):
     assert np.array_equal(starts, np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])[: len(starts)])
     assert np.array_equal(g, np.unique(lab, return_inverse=True)[1].ravel())
     assert starts.size == np.unique(lab).size
+
+
+def test_fit_distances_equal_their_numpy_formula_bit_for_bit():
+    from tubeavoid.perception.bounding import _fit_distances
+
+    rng = np.random.default_rng(4)
+    sizes = np.array([1, 7, 129, 3000, 257])
+    P = rng.normal(size=(int(sizes.sum()), 3)) * 3.0 + 10.0
+    starts = np.concatenate([[0], np.cumsum(sizes[:-1])])
+    g = np.repeat(np.arange(sizes.size), sizes)
+    centers = rng.normal(size=(sizes.size, 3)) + 10.0
+    radius = rng.uniform(1.0, 4.0, sizes.size)
+    dist, rms = _fit_distances(P, centers, radius, g, starts)
+    d = P - centers[g]
+    want = np.sqrt(np.einsum("ij,ij->i", d, d))
+    geo = want - radius[g]
+    np.testing.assert_array_equal(dist, want)
+    np.testing.assert_array_equal(rms, np.sqrt(np.add.reduceat(geo * geo, starts) / sizes))
+    assert rms[0] == abs(want[0] - radius[0])  # one point: its own residual

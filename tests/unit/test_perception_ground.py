@@ -254,14 +254,9 @@ def test_step1_and_refinement_kernels_equal_numpy_bit_for_bit():
         _gather_rows_t,
         _height_seeds,
         _hypotheses,
-        _pairwise_sum,
     )
 
     rng = np.random.default_rng(11)
-    # numpy's pairwise sum, across the block size (128) and its halvings.
-    for n in (0, 1, 7, 8, 9, 127, 128, 129, 255, 1000, 8191, 8192, 8193, 40001):
-        a = rng.normal(size=n + 3) * 10.0 ** rng.uniform(-3.0, 3.0, n + 3)
-        assert _pairwise_sum(a, 2, n) == np.sum(a[2 : 2 + n])
     s = rng.uniform(-20.0, 20.0, (1024, 3))
     s[:900, 2] = 3.0 + rng.normal(0.0, 0.02, 900)  # a flat ground 3 m below
     tri = s[rng.integers(0, s.shape[0], (64, 3))]

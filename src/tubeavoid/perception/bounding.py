@@ -33,6 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from tubeavoid.perception.numpy_order import reduceat_sum
+
 
 @dataclass(frozen=True)
 class SphereFit:
@@ -133,9 +135,34 @@ def _row_distances(P: np.ndarray, centers: np.ndarray, g: np.ndarray, rows: np.n
 
 
 @njit(cache=True)
-def _label_order(labels: np.ndarray, n_labels: int):
-    """Stable counting sort of the rows by label, rows labelled < 0 dropped:
-    (order, starts, g) as :func:`group_by_label` returns them."""
+def _fit_distances(P: np.ndarray, centers: np.ndarray, radius: np.ndarray, g: np.ndarray,
+                   starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Per row the distance to its group's fitted centre (as :func:`_row_distances`),
+    per group the RMS of ``distance - radius``: (dist (N,), rms (K,)). The
+    squares are summed as ``numpy.add.reduceat`` sums them, so the RMS is bit
+    for bit ``sqrt(add.reduceat(geo * geo, starts) / n)``."""
+    n_rows = P.shape[0]
+    dist = np.empty(n_rows)
+    geo2 = np.empty(n_rows)
+    for i in range(n_rows):
+        k = g[i]
+        d0, d1, d2 = P[i, 0] - centers[k, 0], P[i, 1] - centers[k, 1], P[i, 2] - centers[k, 2]
+        dist[i] = math.sqrt((d0 * d0 + d2 * d2) + d1 * d1)
+        e = dist[i] - radius[k]
+        geo2[i] = e * e
+    rms = np.empty(starts.size)
+    for k in range(starts.size):
+        end = starts[k + 1] if k + 1 < starts.size else n_rows
+        m = end - starts[k]
+        rms[k] = math.sqrt(reduceat_sum(geo2, starts[k], m) / float(m))
+    return dist, rms
+
+
+@njit(cache=True)
+def _label_order(points: np.ndarray, labels: np.ndarray, n_labels: int):
+    """Stable counting sort of the rows of ``points`` (N, 3) by label, rows
+    labelled < 0 dropped: (sorted rows, starts, g) as :func:`group_by_label`
+    returns them (the rows gathered in the same pass)."""
     counts = np.zeros(n_labels + 1, dtype=np.int64)
     for lab in labels:
         if lab >= 0:
@@ -147,7 +174,7 @@ def _label_order(labels: np.ndarray, n_labels: int):
             group[lab] = n_groups
             n_groups += 1
         counts[lab + 1] += counts[lab]
-    order = np.empty(counts[n_labels], dtype=np.int64)
+    P = np.empty((counts[n_labels], 3))
     g = np.empty(counts[n_labels], dtype=np.int64)
     starts = np.empty(n_groups, dtype=np.int64)
     pos = counts[:n_labels].copy()
@@ -157,10 +184,11 @@ def _label_order(labels: np.ndarray, n_labels: int):
     for i in range(labels.size):
         lab = labels[i]
         if lab >= 0:
-            order[pos[lab]] = i
-            g[pos[lab]] = group[lab]
-            pos[lab] += 1
-    return order, starts, g
+            j = pos[lab]
+            P[j, 0], P[j, 1], P[j, 2] = points[i, 0], points[i, 1], points[i, 2]
+            g[j] = group[lab]
+            pos[lab] = j + 1
+    return P, starts, g
 
 
 def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
@@ -243,10 +271,7 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     )
     s2_res = np.maximum(rss, 0.0) / np.maximum(n - 4.0, 1.0)
     center_std = np.sqrt(np.maximum(s2_res * np.trace(M_inv[:, :3, :3], axis1=1, axis2=2), 0.0))
-    dist = np.empty(P.shape[0])
-    _row_distances(P, center, g, np.ones(k_groups, dtype=np.bool_), dist)
-    geo = dist - radius[g]
-    rms = np.sqrt(np.add.reduceat(geo * geo, starts) / n)
+    dist, rms = _fit_distances(P, center, radius, g, starts)
     return valid, center, radius, rms, center_std, dist, centroid
 
 
@@ -330,8 +355,7 @@ def group_by_label(points: np.ndarray, labels: np.ndarray):
     points, labels = np.asarray(points, dtype=np.float64), np.asarray(labels)
     top = int(labels.max()) + 1 if labels.size else 0
     if top <= 4 * labels.size + 16:
-        order, starts, g = _label_order(labels.astype(np.int64, copy=False), top)
-        return points.take(order, axis=0), starts, g
+        return _label_order(points, labels.astype(np.int64, copy=False), top)
     # Sparse labels (far above N): a comparison sort.
     keep = np.flatnonzero(labels >= 0)
     order = keep[np.argsort(labels[keep], kind="stable")]

@@ -46,6 +46,7 @@ import numpy as np
 from numba import njit
 
 from tubeavoid.params import GroundSegmentationParams
+from tubeavoid.perception.numpy_order import pairwise_sum
 
 __all__ = ["GroundSegmentation", "segment_ground"]
 
@@ -268,78 +269,6 @@ def _gather_rows_t(p: np.ndarray, idx: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """numpy's sum of a block of at most 128 values ``a[lo:lo + n]``: in 8
-    accumulators, then the rest in turn."""
-    if n < 8:
-        res = 0.0
-        for i in range(lo, lo + n):
-            res += a[i]
-        return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    i = 8
-    m = n - n % 8
-    while i < m:
-        j = lo + i
-        r0 += a[j]
-        r1 += a[j + 1]
-        r2 += a[j + 2]
-        r3 += a[j + 3]
-        r4 += a[j + 4]
-        r5 += a[j + 5]
-        r6 += a[j + 6]
-        r7 += a[j + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return res
-
-
-@njit(cache=True)
-def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """``numpy.sum`` of ``a[lo:lo + n]`` (contiguous float64) in numpy's own
-    order, so bit for bit equal: blocks of at most 128 (:func:`_block_sum`),
-    longer runs halved (the first half a multiple of 8) and the two sums
-    added. numpy recurses; this walks the same tree with an explicit stack
-    (a recursive numba function cannot be cached)."""
-    if n <= 128:
-        return _block_sum(a, lo, n)
-    s_lo = np.empty(64, dtype=np.int64)
-    s_n = np.empty(64, dtype=np.int64)
-    s_left = np.empty(64)
-    s_right = np.zeros(64, dtype=np.bool_)  # the left half is summed: on the right one
-    top = 0
-    s_lo[0], s_n[0] = lo, n
-    while True:
-        cl, cn = s_lo[top], s_n[top]
-        if cn > 128 and not s_right[top]:
-            n2 = cn // 2
-            n2 -= n2 % 8
-            top += 1
-            s_lo[top], s_n[top], s_right[top] = cl, n2, False
-            continue
-        v = _block_sum(a, cl, cn)
-        # Hand the sum up: a left half waits for its right one, a right
-        # half completes its parent.
-        top -= 1
-        while top >= 0:
-            if not s_right[top]:
-                s_left[top], s_right[top] = v, True
-                n2 = s_n[top] // 2
-                n2 -= n2 % 8
-                s_lo[top + 1], s_n[top + 1], s_right[top + 1] = s_lo[top] + n2, s_n[top] - n2, False
-                top += 1
-                break
-            v = s_left[top] + v
-            top -= 1
-        if top < 0:
-            return v
-
-
-@njit(cache=True)
 def _centred_band(r_t: np.ndarray, n: np.ndarray, d: float, width: float
                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Step 3's band: the columns of ``r_t`` (rows x, y, z; NED, m) within
@@ -363,7 +292,7 @@ def _centred_band(r_t: np.ndarray, n: np.ndarray, d: float, width: float
     if k == 0:
         return out, c
     for a in range(3):
-        c[a] = _pairwise_sum(out[a], 0, k) / k
+        c[a] = pairwise_sum(out[a], 0, k) / k
         for j in range(k):
             out[a, j] -= c[a]
     return out, c

@@ -43,6 +43,7 @@ from tubeavoid.perception.bounding import (
 )
 from tubeavoid.perception.clustering import cluster_points
 from tubeavoid.perception.ground import GroundSegmentation, segment_ground
+from tubeavoid.perception.numpy_order import centred
 from tubeavoid.perception.split import split_cluster, voxel_centroids
 
 __all__ = ["PerceptionOutput", "SceneOutput", "bound_point_sets", "perceive", "perceive_scene"]
@@ -260,7 +261,7 @@ def _is_structure(
     """The cluster stands on the fitted ground, or is thin (a wall, a pole)."""
     if floor is not None and float(np.min(floor.height_above(cluster))) <= st.ground_contact_m:
         return True
-    d = cluster - cluster.mean(axis=0)
+    d, _ = centred(np.ascontiguousarray(cluster))  # cluster - cluster.mean(axis=0), compiled
     smallest = float(np.linalg.eigvalsh(d.T @ d)[0]) / cluster.shape[0]
     return smallest <= st.thin_std_m**2
 
