@@ -224,3 +224,84 @@ def test_fit_distances_equal_their_numpy_formula_bit_for_bit():
     np.testing.assert_array_equal(dist, want)
     np.testing.assert_array_equal(rms, np.sqrt(np.add.reduceat(geo * geo, starts) / sizes))
     assert rms[0] == abs(want[0] - radius[0])  # one point: its own residual
+
+
+def _fit_groups_numpy(P, starts, g):
+    """The numpy formulation of the fits' per-group algebra (before it was
+    compiled), term for term, as the reference of the compiled kernels."""
+    from tubeavoid.perception import bounding as b
+
+    n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
+    ref = P[starts]
+    if starts.size <= b._SLICED_GROUPS_MAX:
+        A = b._moment_rows(P, ref, g)
+        ends = np.append(starts[1:], P.shape[0])
+        G = np.empty((starts.size, 5, 5))
+        for k in range(starts.size):
+            Ak = A[:, starts[k] : ends[k]]
+            np.dot(Ak, Ak.T, out=G[k])
+        s1, s2, sqb = G[:, 0:3, 4], G[:, 0:3, 0:3].copy(), G[:, 0:3, 3]
+        sb, sbb = G[:, 3, 4], G[:, 3, 3]
+    else:
+        s1, s2, sqb, sb, sbb = b._reduceat_moments(P, ref, starts, g)
+    centroid = ref + s1 / n[:, None]
+    M = np.empty((starts.size, 4, 4))
+    M[:, :3, :3] = 4.0 * s2
+    M[:, :3, 3] = M[:, 3, :3] = 2.0 * s1
+    M[:, 3, 3] = n
+    rhs = np.concatenate([2.0 * sqb, sb[:, None]], axis=1)
+    scatter = s2 - s1[:, :, None] * s1[:, None, :] / n[:, None, None]
+    ev = np.linalg.eigvalsh(scatter)
+    valid = (n >= 5) & (ev[:, 0] > b._DEGENERATE_SPREAD * np.maximum(ev[:, 2], 1e-300))
+    M[~valid] = np.eye(4)
+    rhs[~valid] = 0.0
+    M_inv = np.linalg.inv(M)
+    sol = np.einsum("kij,kj->ki", M_inv, rhs)
+    c_rel, kk = sol[:, :3], sol[:, 3]
+    r2 = kk + np.einsum("ki,ki->k", c_rel, c_rel)
+    valid &= np.isfinite(r2) & (r2 > 0.0)
+    radius = np.sqrt(np.where(valid, r2, 1.0))
+    center = ref + c_rel
+    rss = (
+        4.0 * np.einsum("ki,kij,kj->k", c_rel, s2, c_rel)
+        + n * kk * kk
+        + sbb
+        + 4.0 * kk * np.einsum("ki,ki->k", c_rel, s1)
+        - 4.0 * np.einsum("ki,ki->k", c_rel, sqb)
+        - 2.0 * kk * sb
+    )
+    s2_res = np.maximum(rss, 0.0) / np.maximum(n - 4.0, 1.0)
+    center_std = np.sqrt(np.maximum(s2_res * np.trace(M_inv[:, :3, :3], axis1=1, axis2=2), 0.0))
+    d = P - center[g]
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    geo = dist - radius[g]
+    rms = np.sqrt(np.add.reduceat(geo * geo, starts) / n)
+    return valid, center, radius, rms, center_std, dist, centroid
+
+
+@pytest.mark.parametrize("n_groups", [1, 3, 16, 17, 40])
+def test_compiled_fit_algebra_equals_the_numpy_formulation_bit_for_bit(n_groups):
+    from tubeavoid.perception.bounding import _fit_groups
+
+    rng = np.random.default_rng(n_groups)
+    sets = []
+    for k in range(n_groups):
+        m = int(rng.integers(1, 300))
+        u = rng.normal(size=(m, 3))
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        radius = rng.uniform(0.3, 4.0)
+        pts = rng.uniform(-30.0, 30.0, 3) + radius * u + rng.normal(0.0, 0.01, (m, 3))
+        if k == 1:
+            pts[:, 2] = 1.5  # coplanar: no fit
+        sets.append(pts)
+    labels = np.concatenate([np.full(s.shape[0], k) for k, s in enumerate(sets)])
+    perm = rng.permutation(labels.size)
+    P, starts, g = group_by_label(np.concatenate(sets)[perm], labels[perm])
+    got = _fit_groups(P, starts, g)
+    want = _fit_groups_numpy(P, starts, g)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    valid, radius = got[0], got[2]
+    assert (n_groups == 1 or not valid[1]) and valid.sum() >= max(1, n_groups - 1 - n_groups // 5)
+    fitted = np.flatnonzero(valid & (np.diff(np.append(starts, P.shape[0])) >= 30))
+    assert np.all(radius[fitted] > 0.25) and np.all(radius[fitted] < 4.2)

@@ -201,7 +201,9 @@ def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndar
     for k in range(starts.size):
         Ak = A[:, starts[k] : ends[k]]
         np.dot(Ak, Ak.T, out=G[k])
-    return G[:, 0:3, 4], G[:, 0:3, 0:3].copy(), G[:, 0:3, 3], G[:, 3, 4], G[:, 3, 3]
+    # Contiguous copies: one compiled signature for both moment paths.
+    return (G[:, 0:3, 4].copy(), G[:, 0:3, 0:3].copy(), G[:, 0:3, 3].copy(), G[:, 3, 4].copy(),
+            G[:, 3, 3].copy())
 
 
 def _reduceat_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
@@ -220,7 +222,101 @@ def _reduceat_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.
     s2 = np.empty((starts.size, 3, 3))
     s2[:, _IU, _JU] = sums[:, 3:9]
     s2[:, _JU, _IU] = sums[:, 3:9]
-    return sums[:, 0:3], s2, sums[:, 9:12], sums[:, 12], sums[:, 13]
+    return (sums[:, 0:3].copy(), s2, sums[:, 9:12].copy(), sums[:, 12].copy(),
+            sums[:, 13].copy())
+
+
+@njit(cache=True, inline="always")
+def _np_maximum(a: float, b: float) -> float:
+    """``numpy.maximum`` of two floats (NaN propagates, ties give ``a``)."""
+    return a if (a >= b or a != a) else b
+
+
+@njit(cache=True)
+def _kasa_system(ref: np.ndarray, s1: np.ndarray, s2: np.ndarray, sqb: np.ndarray,
+                 sb: np.ndarray, n: np.ndarray):  # fmt: skip
+    """Per group (K of them, moments about ``ref``): the centroid (K, 3), the
+    normal equations M (K, 4, 4) and right-hand side (K, 4) of
+    ``|q|^2 = 2 q.c + k`` in (c, k), and the scatter matrix (K, 3, 3)."""
+    k_groups = n.size
+    centroid = np.empty((k_groups, 3))
+    M = np.empty((k_groups, 4, 4))
+    rhs = np.empty((k_groups, 4))
+    scatter = np.empty((k_groups, 3, 3))
+    for k in range(k_groups):
+        nk = n[k]
+        for i in range(3):
+            centroid[k, i] = ref[k, i] + s1[k, i] / nk
+            for j in range(3):
+                M[k, i, j] = 4.0 * s2[k, i, j]
+                scatter[k, i, j] = s2[k, i, j] - s1[k, i] * s1[k, j] / nk
+            M[k, i, 3] = M[k, 3, i] = 2.0 * s1[k, i]
+            rhs[k, i] = 2.0 * sqb[k, i]
+        M[k, 3, 3] = nk
+        rhs[k, 3] = sb[k]
+    return centroid, M, rhs, scatter
+
+
+@njit(cache=True)
+def _kasa_guard(n: np.ndarray, ev: np.ndarray, M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Groups with enough non-coplanar points (eigenvalues ``ev`` of the
+    scatter, ascending); the system of every other group is replaced by
+    ``I x = 0`` in place, so that the batched inverse is defined."""
+    valid = np.empty(n.size, dtype=np.bool_)
+    for k in range(n.size):
+        valid[k] = n[k] >= 5 and ev[k, 0] > _DEGENERATE_SPREAD * _np_maximum(ev[k, 2], 1e-300)
+        if not valid[k]:
+            for i in range(4):
+                for j in range(4):
+                    M[k, i, j] = 1.0 if i == j else 0.0
+                rhs[k, i] = 0.0
+    return valid
+
+
+@njit(cache=True)
+def _kasa_solution(P, g, starts, ref, M_inv, rhs, s1, s2, sqb, sb, sbb, n, valid,
+                   strided):  # fmt: skip
+    """Solution of the normal equations and its statistics, per group: (valid,
+    center (K, 3), radius, center_std, dist (N,), rms). Every value is formed
+    as the numpy formulation forms it, so the result is bit for bit the same.
+    numpy's ``einsum`` orders: ``kij,kj->ki`` adds (0 + 2) + (1 + 3);
+    ``ki,kij,kj->k`` term after term; ``ki,ki->k`` (0 + 2) + 1 on rows of
+    unit stride, but (0 + 1) + 2 with the strided rows of s1 and sqb that
+    the Gram path's moments were (``strided``)."""
+    k_groups = n.size
+    center = np.empty((k_groups, 3))
+    radius = np.empty(k_groups)
+    center_std = np.empty(k_groups)
+    c = np.empty(3)
+    for k in range(k_groups):
+        sol = np.empty(4)
+        for i in range(4):
+            sol[i] = ((M_inv[k, i, 0] * rhs[k, 0] + M_inv[k, i, 2] * rhs[k, 2])
+                      + (M_inv[k, i, 1] * rhs[k, 1] + M_inv[k, i, 3] * rhs[k, 3]))  # fmt: skip
+        c[0], c[1], c[2] = sol[0], sol[1], sol[2]
+        kk = sol[3]
+        r2 = kk + ((c[0] * c[0] + c[2] * c[2]) + c[1] * c[1])
+        valid[k] = valid[k] and np.isfinite(r2) and r2 > 0.0
+        radius[k] = math.sqrt(r2 if valid[k] else 1.0)
+        for i in range(3):
+            center[k, i] = ref[k, i] + c[i]
+        # Sum of squared algebraic residuals (2 q.c + k - |q|^2)^2, from the moments.
+        quad = 0.0
+        for i in range(3):
+            for j in range(3):
+                quad += (c[i] * s2[k, i, j]) * c[j]
+        if strided:
+            e1 = (c[0] * s1[k, 0] + c[1] * s1[k, 1]) + c[2] * s1[k, 2]
+            e2 = (c[0] * sqb[k, 0] + c[1] * sqb[k, 1]) + c[2] * sqb[k, 2]
+        else:
+            e1 = (c[0] * s1[k, 0] + c[2] * s1[k, 2]) + c[1] * s1[k, 1]
+            e2 = (c[0] * sqb[k, 0] + c[2] * sqb[k, 2]) + c[1] * sqb[k, 1]
+        rss = 4.0 * quad + n[k] * kk * kk + sbb[k] + 4.0 * kk * e1 - 4.0 * e2 - 2.0 * kk * sb[k]
+        s2_res = _np_maximum(rss, 0.0) / _np_maximum(n[k] - 4.0, 1.0)
+        trace = (M_inv[k, 0, 0] + M_inv[k, 1, 1]) + M_inv[k, 2, 2]
+        center_std[k] = math.sqrt(_np_maximum(s2_res * trace, 0.0))
+    dist, rms = _fit_distances(P, center, radius, g, starts)
+    return valid, center, radius, center_std, dist, rms
 
 
 def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
@@ -229,49 +325,25 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     Returns (valid, center, radius, rms, center_std, dist, centroid): per
     group, a flag (enough non-coplanar points), the fitted centre (K, 3),
     radius, RMS geometric residual and centre standard error; per row, the
-    distance to its group's fitted centre; per group, the centroid.
+    distance to its group's fitted centre; per group, the centroid. The
+    small per-group algebra is compiled (:func:`_kasa_system`,
+    :func:`_kasa_guard`, :func:`_kasa_solution`); the eigenvalues and the
+    inverse stay numpy's (LAPACK), so the result is bit for bit that of the
+    numpy formulation.
     """
     n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
     # Per-group reference point (its first row) keeps the moments well scaled.
     ref = P[starts]
-    if starts.size <= _SLICED_GROUPS_MAX:
+    strided = starts.size <= _SLICED_GROUPS_MAX
+    if strided:
         s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts, g)
     else:
         s1, s2, sqb, sb, sbb = _reduceat_moments(P, ref, starts, g)
-    centroid = ref + s1 / n[:, None]
-
-    # Normal equations of |q|^2 = 2 q.c + k in (c, k).
-    k_groups = starts.size
-    M = np.empty((k_groups, 4, 4))
-    M[:, :3, :3] = 4.0 * s2
-    M[:, :3, 3] = M[:, 3, :3] = 2.0 * s1
-    M[:, 3, 3] = n
-    rhs = np.concatenate([2.0 * sqb, sb[:, None]], axis=1)
-    scatter = s2 - s1[:, :, None] * s1[:, None, :] / n[:, None, None]
-    ev = np.linalg.eigvalsh(scatter)
-    valid = (n >= 5) & (ev[:, 0] > _DEGENERATE_SPREAD * np.maximum(ev[:, 2], 1e-300))
-    M[~valid] = np.eye(4)
-    rhs[~valid] = 0.0
-    M_inv = np.linalg.inv(M)
-    sol = np.einsum("kij,kj->ki", M_inv, rhs)
-    c_rel, kk = sol[:, :3], sol[:, 3]
-    r2 = kk + np.einsum("ki,ki->k", c_rel, c_rel)
-    valid &= np.isfinite(r2) & (r2 > 0.0)
-    radius = np.sqrt(np.where(valid, r2, 1.0))
-    center = ref + c_rel
-
-    # Sum of squared algebraic residuals (2 q.c + k - |q|^2)^2, from the moments.
-    rss = (
-        4.0 * np.einsum("ki,kij,kj->k", c_rel, s2, c_rel)
-        + n * kk * kk
-        + sbb
-        + 4.0 * kk * np.einsum("ki,ki->k", c_rel, s1)
-        - 4.0 * np.einsum("ki,ki->k", c_rel, sqb)
-        - 2.0 * kk * sb
+    centroid, M, rhs, scatter = _kasa_system(ref, s1, s2, sqb, sb, n)
+    valid = _kasa_guard(n, np.linalg.eigvalsh(scatter), M, rhs)
+    valid, center, radius, center_std, dist, rms = _kasa_solution(
+        P, g, starts, ref, np.linalg.inv(M), rhs, s1, s2, sqb, sb, sbb, n, valid, strided
     )
-    s2_res = np.maximum(rss, 0.0) / np.maximum(n - 4.0, 1.0)
-    center_std = np.sqrt(np.maximum(s2_res * np.trace(M_inv[:, :3, :3], axis1=1, axis2=2), 0.0))
-    dist, rms = _fit_distances(P, center, radius, g, starts)
     return valid, center, radius, rms, center_std, dist, centroid
 
 
