@@ -305,3 +305,21 @@ def test_compiled_fit_algebra_equals_the_numpy_formulation_bit_for_bit(n_groups)
     assert (n_groups == 1 or not valid[1]) and valid.sum() >= max(1, n_groups - 1 - n_groups // 5)
     fitted = np.flatnonzero(valid & (np.diff(np.append(starts, P.shape[0])) >= 30))
     assert np.all(radius[fitted] > 0.25) and np.all(radius[fitted] < 4.2)
+
+
+def test_on_shell_is_the_numpy_surface_test():
+    from tubeavoid.perception.bounding import _on_shell
+
+    rng = np.random.default_rng(8)
+    u = rng.normal(size=(500, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    c = np.array([10.0, -4.0, 2.0])
+    for noise, tol in ((0.01, 0.05), (0.03, 0.05), (0.0, 1e-12), (0.2, 0.05)):
+        pts = c + (2.0 + rng.normal(0.0, noise, (500, 1))) * u
+        d = pts - c
+        want = bool(np.all(np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - 2.0) <= tol))
+        assert _on_shell(pts, c, 2.0, tol) is want
+    # 0.01 m noise lies within 0.05 m (5 sigma), 0.2 m does not.
+    pts = c + (2.0 + rng.normal(0.0, 0.01, (500, 1))) * u
+    assert _on_shell(pts, c, 2.0, 0.05)
+    assert not _on_shell(np.vstack([pts, c + 2.2 * u[:1]]), c, 2.0, 0.05)

@@ -550,6 +550,20 @@ def fit_sphere(points: np.ndarray) -> SphereFit | None:
     return SphereFit(center[0].copy(), float(radius[0]), float(rms[0]), float(std[0]))
 
 
+@njit(cache=True)
+def _on_shell(points: np.ndarray, center: np.ndarray, radius: float, tol: float) -> bool:
+    """Every point (N, 3) within ``tol`` of the sphere surface ``|p - center| =
+    radius`` (NED, m): ``all(|sqrt(einsum("ij,ij->i", d, d)) - radius| <= tol)``
+    with numpy's order of the squares, stopping at the first point off it."""
+    for i in range(points.shape[0]):
+        d0 = points[i, 0] - center[0]
+        d1 = points[i, 1] - center[1]
+        d2 = points[i, 2] - center[2]
+        if not abs(math.sqrt((d0 * d0 + d2 * d2) + d1 * d1) - radius) <= tol:
+            return False
+    return True
+
+
 def surface_fragment_groups(
     clusters: list[np.ndarray], spheres: list[BoundingSphere], tol_m: float = 0.03
 ) -> list[list[int]]:
@@ -602,8 +616,8 @@ def surface_fragment_groups(
         for k in np.flatnonzero(near[a]):
             if host_of[k] != k:
                 continue
-            d = clusters[k] - hc[a]
-            if np.all(np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - hr[a]) <= htol[a]):
+            if _on_shell(np.ascontiguousarray(clusters[k], dtype=np.float64), hc[a],
+                         float(hr[a]), float(htol[a])):  # fmt: skip
                 host_of[k] = h
     # A host attached to a later, larger host carries its own fragments along.
     while True:
