@@ -226,3 +226,37 @@ def test_shared_cluster_points_go_to_the_nearest_predicted_surface():
     assert np.array_equal(pick[reached], want[reached])
     only_second = within[:, 1] & ~within[:, 0]
     assert np.all(pick[only_second] == 1)
+
+
+def test_rows_by_owner_groups_the_rows_as_flatnonzero():
+    from tubeavoid.tracking.association import _rows_by_owner
+
+    rng = np.random.default_rng(3)
+    pick = rng.integers(0, 3, 1000)
+    reached = rng.random(1000) < 0.8
+    order, bounds = _rows_by_owner(pick, reached, 3)
+    for k in range(3):
+        want = np.flatnonzero(reached & (pick == k))
+        assert want.size > 200
+        np.testing.assert_array_equal(order[bounds[k] : bounds[k + 1]], want)
+    np.testing.assert_array_equal(order[bounds[3] :], np.flatnonzero(~reached))
+    assert bounds[0] == 0 and bounds[-1] == 1000
+
+
+def test_within_reach_skips_only_points_outside_the_samples_ball():
+    """Points just outside the samples' bounding ball plus the reach are out of
+    reach; points at the reach of the outermost samples, on the ball's side,
+    are decided pair by pair exactly as the formula decides them."""
+    from tubeavoid.tracking.association import _within_reach
+
+    samples = np.array([[10.0, 0.0, 0.0], [11.0, 0.0, 0.0], [12.0, 0.0, 0.0]])
+    reach = 2.0
+    # Along +x beyond the last sample and along -x before the first one.
+    run = np.linspace(1.999, 2.001, 201)
+    x = np.concatenate([12.0 + run, 10.0 - run])
+    pts = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    d = pts[:, None, :] - samples[None, :, :]
+    want = np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= reach * reach
+    got = _within_reach(pts, samples, reach)
+    np.testing.assert_array_equal(got, want)
+    assert 90 <= int(got.sum()) <= 220  # about half of each run is within reach

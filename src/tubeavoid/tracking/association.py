@@ -139,12 +139,37 @@ class Association:
         return None
 
 
+_REACH_SLACK = 1e-9
+"""Relative slack of the samples' bounding ball in the reach test: far above
+the rounding of the squared distances (a few 1e-16), so a point the ball
+test skips is out of reach in the pairwise test too."""
+
+
 @njit(cache=True)
 def _within_reach_kernel(points: np.ndarray, samples: np.ndarray, r2: float) -> np.ndarray:
     n, m = points.shape[0], samples.shape[0]
     out = np.zeros(n, dtype=np.bool_)
+    # Bounding ball of the samples (their mean, radius rs): a point farther
+    # than reach + rs from its centre is out of every sample's reach
+    # (triangle inequality, with _REACH_SLACK over the rounding), so only
+    # the points inside it are tested sample by sample.
+    c0, c1, c2 = 0.0, 0.0, 0.0
+    for s in range(m):
+        c0 += samples[s, 0]
+        c1 += samples[s, 1]
+        c2 += samples[s, 2]
+    c0, c1, c2 = c0 / m, c1 / m, c2 / m
+    rs = 0.0
+    for s in range(m):
+        dx, dy, dz = samples[s, 0] - c0, samples[s, 1] - c1, samples[s, 2] - c2
+        rs = max(rs, math.sqrt(dx * dx + dy * dy + dz * dz))
+    ball = (math.sqrt(r2) + rs) * (1.0 + _REACH_SLACK) + _REACH_SLACK
+    ball2 = ball * ball
     for i in range(n):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        dx, dy, dz = px - c0, py - c1, pz - c2
+        if dx * dx + dy * dy + dz * dz > ball2:
+            continue
         for s in range(m):
             dx, dy, dz = px - samples[s, 0], py - samples[s, 1], pz - samples[s, 2]
             if (dx * dx + dz * dz) + dy * dy <= r2:
@@ -187,6 +212,25 @@ def _nearest_surface(points, now, rho, within) -> tuple[np.ndarray, np.ndarray]:
             if surf < best:
                 best, pick[i] = surf, k
     return pick, reached
+
+
+@njit(cache=True)
+def _rows_by_owner(pick: np.ndarray, reached: np.ndarray, k_own: int):
+    """Rows of a shared cluster grouped by owner, each group ascending:
+    ``order[bounds[k]:bounds[k + 1]]`` is ``flatnonzero(reached & (pick == k))``
+    and ``order[bounds[k_own]:]`` is ``flatnonzero(~reached)``, in one pass."""
+    bounds = np.zeros(k_own + 2, dtype=np.int64)
+    for i in range(pick.size):
+        bounds[(pick[i] if reached[i] else k_own) + 1] += 1
+    for k in range(k_own + 1):
+        bounds[k + 1] += bounds[k]
+    pos = bounds[:-1].copy()
+    order = np.empty(pick.size, dtype=np.int64)
+    for i in range(pick.size):
+        k = pick[i] if reached[i] else k_own
+        order[pos[k]] = i
+        pos[k] += 1
+    return order, bounds
 
 
 def _greedy(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
@@ -305,12 +349,12 @@ def associate(
             np.ascontiguousarray(body_radii[owners]),
             within,
         )
+        order, bounds = _rows_by_owner(pick, reached, len(owners))
         for k, i in enumerate(owners):
-            r = np.flatnonzero(reached & (pick == k))
-            if r.size:
-                rows[i].append((j, r))
-        if not reached.all():
-            leftovers.append((j, np.flatnonzero(~reached)))
+            if bounds[k + 1] > bounds[k]:
+                rows[i].append((j, order[bounds[k] : bounds[k + 1]]))
+        if bounds[-1] > bounds[-2]:
+            leftovers.append((j, order[bounds[-2] :]))
 
     # Points no predicted sphere reached: re-clustered, they compete as clusters.
     pieces: list[tuple[int, np.ndarray]] = []
