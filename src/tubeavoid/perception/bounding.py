@@ -287,16 +287,14 @@ def _kasa_solution(P, g, starts, ref, M_inv, rhs, s1, s2, sqb, sb, sbb, n, valid
     center = np.empty((k_groups, 3))
     radius = np.empty(k_groups)
     center_std = np.empty(k_groups)
-    c = np.empty(3)
+    c = np.empty(4)
     for k in range(k_groups):
-        sol = np.empty(4)
         for i in range(4):
-            sol[i] = ((M_inv[k, i, 0] * rhs[k, 0] + M_inv[k, i, 2] * rhs[k, 2])
-                      + (M_inv[k, i, 1] * rhs[k, 1] + M_inv[k, i, 3] * rhs[k, 3]))  # fmt: skip
-        c[0], c[1], c[2] = sol[0], sol[1], sol[2]
-        kk = sol[3]
+            c[i] = ((M_inv[k, i, 0] * rhs[k, 0] + M_inv[k, i, 2] * rhs[k, 2])
+                    + (M_inv[k, i, 1] * rhs[k, 1] + M_inv[k, i, 3] * rhs[k, 3]))  # fmt: skip
+        kk = c[3]
         r2 = kk + ((c[0] * c[0] + c[2] * c[2]) + c[1] * c[1])
-        valid[k] = valid[k] and np.isfinite(r2) and r2 > 0.0
+        valid[k] = valid[k] and math.isfinite(r2) and r2 > 0.0
         radius[k] = math.sqrt(r2 if valid[k] else 1.0)
         for i in range(3):
             center[k, i] = ref[k, i] + c[i]

@@ -242,8 +242,15 @@ def _height_seeds(z: np.ndarray, edges: np.ndarray) -> np.ndarray:
         v = z[i]
         if v < edges[0] or v > last:
             continue
-        b = nb - 1 if v == last else np.searchsorted(edges, v, side="right") - 1
-        counts[b] += 1
+        # The bin: the last edge <= v (binary search), the last bin closed.
+        lo, hi = 0, nb
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if edges[mid] <= v:
+                lo = mid
+            else:
+                hi = mid
+        counts[lo] += 1
     densest = 0
     for b in range(nb):
         if counts[b] > counts[densest]:
@@ -292,7 +299,8 @@ def _centred_band(r_t: np.ndarray, n: np.ndarray, d: float, width: float
     if k == 0:
         return out, c
     for a in range(3):
-        c[a] = pairwise_sum(out[a], 0, k) / k
+        c[a] = pairwise_sum(out[a], np.int64(0), np.int64(k)) / k  # int64, not literals
+    for a in range(3):
         for j in range(k):
             out[a, j] -= c[a]
     return out, c
