@@ -212,12 +212,17 @@ class TrackManager:
         q = self.params.process_noise_jerk
         x = np.array([t.x for t in tracks])
         P = np.array([t.P for t in tracks])
-        dts = np.array([time_s - t.state_time_s for t in tracks])
-        # Scans are periodic: one (F, Q) per distinct step, broadcast to the tracks.
-        steps, which = np.unique(dts, return_inverse=True)
-        fq = [self._transition(float(dt), q) for dt in steps]
-        F = np.array([f for f, _ in fq])[which]
-        Q = np.array([g for _, g in fq])[which]
+        dts = [time_s - t.state_time_s for t in tracks]
+        # Scans are periodic: one (F, Q) per distinct step, repeated for the tracks.
+        if all(dt == dts[0] for dt in dts):
+            f, g = self._transition(float(dts[0]), q)
+            F = np.repeat(f[None], len(tracks), axis=0)
+            Q = np.repeat(g[None], len(tracks), axis=0)
+        else:
+            steps, which = np.unique(np.array(dts), return_inverse=True)
+            fq = [self._transition(float(dt), q) for dt in steps]
+            F = np.array([f for f, _ in fq])[which]
+            Q = np.array([g for _, g in fq])[which]
         x, P = kalman.predict(x, P, F, Q)
         if zs is not None:
             x, P = kalman.update(x, P, np.array(zs), self._H, self._R)
