@@ -284,20 +284,34 @@ def _centred_band(r_t: np.ndarray, n: np.ndarray, d: float, width: float
     (``cols.mean(axis=1)``, pairwise), so the result is bit for bit that of
     the numpy formulation."""
     m = r_t.shape[1]
+    n0, n1, n2 = n[0], n[1], n[2]
+    x, y, z = r_t[0], r_t[1], r_t[2]
     keep = np.empty(m, dtype=np.int64)
     k = 0
     for i in range(m):
-        h = _height(r_t[0, i], r_t[1, i], r_t[2, i], n, d)
-        if abs(h) <= width:
-            keep[k] = i
-            k += 1
+        # _height's order, on scalars; branch-free (a band keeps 15-35 % of
+        # the subsample on the Sim II scans: the branch is unpredictable).
+        h = x[i] * n0
+        h += y[i] * n1
+        h += z[i] * n2
+        h += d
+        keep[k] = i
+        k += abs(h) <= width
     out = np.empty((3, k))
     for j in range(k):
         i = keep[j]
-        out[0, j], out[1, j], out[2, j] = r_t[0, i], r_t[1, i], r_t[2, i]
+        out[0, j], out[1, j], out[2, j] = x[i], y[i], z[i]
     c = np.empty(3)
     if k == 0:
         return out, c
+    for a in range(3):
+        c[a] = pairwise_sum(out[a], np.int64(0), np.int64(k)) / k  # int64, not literals
+    for a in range(3):
+        ca = c[a]
+        row = out[a]
+        for j in range(k):
+            row[j] -= ca
+    return out, c
     for a in range(3):
         c[a] = pairwise_sum(out[a], np.int64(0), np.int64(k)) / k  # int64, not literals
     for a in range(3):
