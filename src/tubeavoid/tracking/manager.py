@@ -133,6 +133,8 @@ class TrackManager:
         self._H = kalman.ca_measurement_matrix()
         self._fq: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
         self._R = kalman.measurement_noise(self.params.measurement_noise_std_m)
+        # Sample times of the predicted paths as fractions of the step (_samples).
+        self._unit_times = np.linspace(0.0, 1.0, max(self.params.trajectory_samples, 2))
 
     @property
     def n_tracks_created(self) -> int:
@@ -251,7 +253,7 @@ class TrackManager:
         """Predicted centre paths (T, S, 3) from each track's state to now, eq. (2)."""
         x = np.array([t.x for t in tracks])
         dt = time_s - np.array([t.state_time_s for t in tracks])
-        tau = dt[:, None] * np.linspace(0.0, 1.0, max(self.params.trajectory_samples, 2))
+        tau = dt[:, None] * self._unit_times
         tau = tau[:, :, None]
         return x[:, None, 0:3] + tau * x[:, None, 3:6] + 0.5 * tau * tau * x[:, None, 6:9]
 
