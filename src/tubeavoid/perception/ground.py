@@ -323,10 +323,11 @@ def _centred_band(r_t: np.ndarray, n: np.ndarray, d: float, width: float
 def _tls_plane(q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
     """Total-least-squares plane of points given as rows x, y, z centred on their
     mean ``c`` (``q``: shape (3, M)): (unit normal up, offset)."""
+    rows = (q[0], q[1], q[2])
     cov = np.empty((3, 3))
     for i in range(3):
         for j in range(i, 3):
-            cov[i, j] = cov[j, i] = float(np.dot(q[i], q[j]))
+            cov[i, j] = cov[j, i] = np.dot(rows[i], rows[j])
     _, vecs = np.linalg.eigh(cov)
     n = vecs[:, 0]
     if n[2] > 0.0:
