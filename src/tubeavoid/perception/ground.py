@@ -395,10 +395,9 @@ def segment_ground(
     nrm, off = normals[best], float(offsets[best])
 
     # 3. Refinement by total least squares.
-    if n <= params.refine_points:
-        r_t = np.ascontiguousarray(p.T)  # rows x, y, z: contiguous gathers
-    else:
-        r_t = _gather_rows_t(p, rng.integers(0, n, params.refine_points))
+    # Rows x, y, z (contiguous gathers); every point of a small scan.
+    idx = np.arange(n) if n <= params.refine_points else rng.integers(0, n, params.refine_points)
+    r_t = _gather_rows_t(p, idx)
     for k in range(params.refine_iterations + 1):
         width = band if k < params.refine_iterations else h_max
         q, c = _centred_band(r_t, np.ascontiguousarray(nrm), off, width)
