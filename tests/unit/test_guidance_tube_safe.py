@@ -300,7 +300,7 @@ def test_the_compiled_walk_picks_the_first_candidate_passing_both_checks(seed):
 
 
 def test_push_out_moves_near_candidates_onto_the_lookahead_sphere_only():
-    from tubeavoid.guidance.tube_safe import _push_out
+    from tubeavoid.guidance.tube import pushed_out
 
     r0 = np.array([1.0, -2.0, 0.5])
     reach = 5.1
@@ -310,7 +310,7 @@ def test_push_out_moves_near_candidates_onto_the_lookahead_sphere_only():
     dist = rng.uniform(0.1, 12.0, 200)
     cand = r0[:, None] + d * dist
     cand[:, 0] = r0  # a candidate at the vehicle itself stays there
-    out = _push_out(cand, r0, reach)
+    out = np.array([pushed_out(*cand[:, i], r0, reach) for i in range(cand.shape[1])]).T
     rel = out - r0[:, None]
     lp = np.linalg.norm(rel, axis=0)
     near = dist < reach

@@ -67,15 +67,11 @@ _NEWTON_STEPS = 1
 """Newton steps from the linearised closest approach in the screen."""
 
 _BLOCK = 256
-"""Candidates whose own-obstacle screens are computed together (vectorised)."""
+"""Candidates whose screens are computed together (vectorised)."""
 
-_TURN_PROBE_STRIDE = 4
-"""The selection's walk visits every 4th sample of a candidate's turning flight
-(0.2 s at the 0.05 s step), against the candidate's own obstacle, before the
-rest, and checks the turn before the exact straight check: a flight that
-enters an r_s is then usually rejected after a fraction of the work.
-Verdicts, and the clearance of the chosen candidate, do not depend on it."""
-
+_RINT_SHIFT = 6755399441055744.0
+"""1.5 * 2^52: ``(x + s) - s`` is ``rint(x)`` (round half to even) for
+0 <= x < 2^51, in two additions that the compiler vectorises (no fastmath)."""
 
 def unit_rows(x: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """Row-normalise ``x`` (..., 3); rows with norm <= eps are left as zeros.
@@ -175,17 +171,18 @@ def ranking_keys(score: np.ndarray, quantum: float) -> np.ndarray:
     return np.rint(score / q).astype(np.int64) * n + np.arange(n, dtype=np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _keys_into(score: np.ndarray, q: float, out: np.ndarray) -> bool:
-    """``out = rint(score / q) * N + index`` in one pass (False, ``out`` partly
-    written, if some score is not finite or negative)."""
+    """``out = rint(score / q) * N + index`` in one vectorised pass (False, and
+    ``out`` not usable, if some ``score / q`` is not in [0, 2^51): negative,
+    not finite, or too large for the rint of :data:`_RINT_SHIFT`)."""
     n = score.size
+    ok = True
     for i in range(n):
-        x = np.rint(score[i] / q)
-        if not (x >= 0.0 and x < 9.2e18):
-            return False
-        out[i] = np.int64(x) * n + i
-    return True
+        x = (score[i] / q + _RINT_SHIFT) - _RINT_SHIFT
+        ok &= (x >= 0.0) & (x < 2.0**51)
+        out[i] = np.int64(x if x < 2.0**51 else 0.0) * n + i
+    return ok
 
 
 def iter_ranked_chunks(keys: np.ndarray, first: int = 4096) -> Iterator[tuple[int, np.ndarray]]:
@@ -253,6 +250,13 @@ def _coefficients(o: np.ndarray, w0: float, w1: float, w2: float, vv: float):
 
 
 @njit(cache=True, inline="always")
+def _row(o: np.ndarray):
+    """Row ``o`` of the checker's obstacle table as a tuple of 16 floats."""
+    return (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10], o[11], o[12],
+            o[13], o[14], o[15])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
 def _screen_one(o: np.ndarray, w0: float, w1: float, w2: float, vv: float, t_go: float,
                 step: float) -> float:  # fmt: skip
     """Upper bound on the clearance from the obstacle of row ``o``: the quartic
@@ -269,11 +273,12 @@ def _screen_one(o: np.ndarray, w0: float, w1: float, w2: float, vv: float, t_go:
         dg = (6.0 * c4 * t + 3.0 * c3) * t + c2
         t = t - (g / dg if dg > 1e-12 else 0.0)
         t = min(max(t, 0.0), t_go)
-    k = np.rint(t * (1.0 / step))
-    f = np.inf
-    for off in (-1.0, 0.0, 1.0):
-        tk = min(max(k + off, 0.0) * step, t_go)
-        f = min(f, _horner(c0, c1, c2, c3, c4, tk))
+    # The nearest sample: rint by the 1.5 * 2^52 shift (exact for 0 <= x < 2^51;
+    # beyond it, still an integer, so still a sample), which vectorises.
+    k = (t * (1.0 / step) + _RINT_SHIFT) - _RINT_SHIFT
+    f = _horner(c0, c1, c2, c3, c4, min(max(k - 1.0, 0.0) * step, t_go))
+    f = min(f, _horner(c0, c1, c2, c3, c4, min(k * step, t_go)))
+    f = min(f, _horner(c0, c1, c2, c3, c4, min((k + 1.0) * step, t_go)))
     return math.sqrt(max(f, 0.0)) - o[15]
 
 
@@ -365,28 +370,29 @@ rejection, the full screen (possibly tightened by a stopped exact check), exact.
 
 
 @njit(cache=True)
-def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, turn, tobs, stride):
-    """Check candidate ``i``: (passes, obstacle to screen first next time).
+def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, torder, thits, turn,
+           tobs, probe):  # fmt: skip
+    """Check candidate ``i``, which the screen passed with bound ``ub`` > 0 (the
+    least screen value over every obstacle): (passes, obstacle to check first
+    in the next exact check).
 
-    The screen, then the exact straight check if it survives, then (with a
-    turn model, ``tobs`` not empty) its turning flight (:func:`_turn_one`).
-    With ``stride`` > 1 the turn comes before the exact straight check and is
-    probed coarsely: most screen survivors pass the straight check in full
-    (every sample) but the turn rejects them at an early sample. The verdict
-    is the same in either order; only a rejection's bound may differ (an
-    upper bound <= 0 either way). Its upper bound on the clearance goes to
-    ``bound[i]``, the bound's kind to ``state[i]``."""
-    own = source[i] if source.size else np.int64(-1)
-    ub, arg, complete = _screen(i, X, Y, Z, r, obs, v_avg, step, own, last, np.bool_(True))
+    The exact straight check, then (with a turn model, ``tobs`` not empty)
+    its turning flight (:func:`_turn_one`). With ``probe`` the turn comes
+    first, probed obstacle by obstacle in the order ``torder`` (decreasing
+    turn rejections so far, ``thits``, which it updates): most screen
+    survivors pass the straight check in full (every sample) but the turn
+    rejects them. The verdict is the same in either order; only a rejection's
+    bound may differ (an upper bound <= 0 either way). Its upper bound on the
+    clearance goes to ``bound[i]``, the bound's kind to ``state[i]``."""
     bound[i] = ub
-    state[i] = _SCREENED if complete else _PARTIAL
-    if ub <= 0.0:
-        return False, (arg if arg != own else last)
-    turn_first = stride > 1 and tobs.shape[0] > 0
-    if turn_first:
-        c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), stride, own)
+    state[i] = _SCREENED
+    has_turn = tobs.shape[0] > 0
+    if probe and has_turn:
+        c, j = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), np.bool_(True),
+                         torder)  # fmt: skip
         bound[i] = min(ub, c)
         if c <= 0.0:
+            _count_hit(j, thits, torder)
             return False, last
     cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, np.bool_(True))
     bound[i] = min(bound[i], cx)
@@ -395,41 +401,50 @@ def _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, turn, to
     state[i] = _EXACT
     if not cx > 0.0:
         return False, last
-    if tobs.shape[0] > 0 and not turn_first:
-        c = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), stride, own)
+    if has_turn and not probe:
+        c, _ = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), np.bool_(False),
+                         torder)  # fmt: skip
         bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
         return c > 0.0, last
     return True, last
 
 
 @njit(cache=True)
-def _own_bounds(idx, X, Y, Z, r, obs, v_avg, step, source, out) -> None:
-    """:func:`_screen_one` of each candidate ``idx[m]`` against its own obstacle
-    (``source``; obstacle 0 if there is no source), into ``out[m]``: one loop
-    over a block, which the compiler vectorises."""
-    for m in range(idx.size):
-        i = idx[m]
-        w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
-        out[m] = _screen_one(obs[source[i] if source.size else 0], w0, w1, w2, vv, t_go, step)
+def _count_hit(j, hits, order) -> None:
+    """One more rejection by obstacle ``j``: ``hits[j] += 1``, and ``j`` moves up
+    ``order`` (kept in decreasing ``hits``, ties in their previous order)."""
+    hits[j] += 1
+    c = 0
+    while order[c] != j:
+        c += 1
+    while c > 0 and hits[order[c - 1]] < hits[j]:
+        order[c] = order[c - 1]
+        c -= 1
+    order[c] = j
 
 
-@njit(cache=True)
-def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1, own=-1):
-    """Least clearance (m) of the turning flight to candidate ``(px, py, pz)``.
+@njit(cache=True, error_model="numpy")
+def _turn_one(px, py, pz, turn, tobs, v_avg, stop, probe, order):
+    """Least clearance (m) of the turning flight to candidate ``(px, py, pz)``
+    and the obstacle it comes from: ``(clearance, obstacle)``.
 
     ``turn`` = (r_now x, y, z, v_now x, y, z, accel, delay, step); ``tobs``
     rows (P, V, A, r_s) of the obstacles now (eq. 2 from now). The vehicle
     keeps ``v_now`` for ``delay``, then changes velocity at ``accel`` towards
     ``w = v_avg * unit(p - r_now)`` and holds it; sampled every ``step`` up to
     the straight time plus ``delay`` plus half the turn (see
-    :class:`tubeavoid.guidance.tube_safe.TurnChecker`). With ``stop`` it
-    returns at the first sample <= 0 (then an upper bound, <= 0); with
-    ``stride`` > 1 as well, every ``stride``-th sample is visited first,
-    against obstacle ``own`` alone if it is >= 0 (the candidate's own
-    obstacle, which rejects most), so a flight that dips into an r_s for
-    longer than ``stride`` samples is rejected after a fraction of the work.
-    Without a rejection the value is the minimum over all samples and
-    obstacles, whatever the order."""
+    :class:`tubeavoid.guidance.tube_safe.TurnChecker`).
+
+    With ``stop`` it returns as soon as a rejection is found (then an upper
+    bound, <= 0). Without ``probe`` the samples go in time order, every
+    obstacle at each. With ``probe`` the obstacles go one by one in the order
+    ``order`` (all of them), each over every sample in one vectorised loop
+    without an early exit: most rejections of the walk come from the
+    obstacle that rejected the previous candidates, and often by a shallow
+    dip that only a few samples see. Without a rejection the value is the
+    minimum over all samples and obstacles, whatever the order. (No division
+    here can be by zero: ``accel`` > 0 and the denominators are clamped, so
+    the numpy error model, which lets the loops vectorise, changes no value.)"""
     rx, ry, rz, vx, vy, vz = turn[0], turn[1], turn[2], turn[3], turn[4], turn[5]
     accel, delay, step = turn[6], turn[7], turn[8]
     dx, dy, dz = px - rx, py - ry, pz - rz
@@ -440,105 +455,190 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop=False, stride=1, own=-1):
     horizon = lp / v_avg + delay + 0.5 * T
     n_k = int(math.ceil(horizon / step))
     n_obs = tobs.shape[0]
-    best = np.inf
-    coarse = stride if stop and stride > 1 else 0
-    if coarse:
-        j0, j1 = (own, own + 1) if own >= 0 else (0, n_obs)
-        for q in range(coarse, n_k + 1, coarse):
-            t = q * step
-            if t > horizon:
-                break
-            c = _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, j0, j1)
-            if c < best:
-                best = c
-            if best <= 0.0:
-                return best
-    # Samples the coarse pass saw against every obstacle are not visited again.
-    skip = coarse if coarse and own < 0 else 0
+    best, arg = np.inf, -1
+    if probe:
+        for a in range(n_obs):
+            j = order[a]
+            oc = _turn_row(tobs[j])
+            cj = np.inf
+            for q in range(1, n_k + 1):
+                t = q * step
+                c = _turn_clear(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, oc)
+                cj = min(cj, c if t <= horizon else np.inf)
+            if cj < best:
+                best, arg = cj, j
+            if stop and best <= 0.0:
+                return best, arg
+        return best, arg
     for q in range(1, n_k + 1):
-        if skip and q % skip == 0:
-            continue
         t = q * step
         if t > horizon:
             break
-        c = _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, 0, n_obs)
+        c, j = _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, 0, n_obs)
         if c < best:
-            best = c
+            best, arg = c, j
         if stop and best <= 0.0:
-            return best
-    return best
+            return best, arg
+    return best, arg
 
 
-@njit(cache=True)
-def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, j0, j1):
-    """Least clearance (m) over obstacles ``j0 .. j1 - 1`` at time ``t`` (s) of the turn."""
+@njit(cache=True, inline="always")
+def _turn_row(o: np.ndarray):
+    """Row ``o`` of the turn's obstacle table (P, V, A, r_s) as a tuple of 10 floats."""
+    return (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9])
+
+
+@njit(cache=True, inline="always")
+def _turn_clear(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, o):
+    """Clearance (m) at time ``t`` (s) of the turn from the obstacle of row ``o``
+    (an array row or :func:`_turn_row`'s tuple). Branch-free."""
     tt = max(t - delay, 0.0)
     ramp = tt * tt / (2.0 * max(T, 1e-12)) if tt <= T else tt - 0.5 * T
     x = rx + vx * t + ramp * ex
     y = ry + vy * t + ramp * ey
     z = rz + vz * t + ramp * ez
     h = 0.5 * t * t
-    best = np.inf
+    gx = x - (o[0] + o[3] * t + o[6] * h)
+    gy = y - (o[1] + o[4] * t + o[7] * h)
+    gz = z - (o[2] + o[5] * t + o[8] * h)
+    return math.sqrt(gx * gx + gy * gy + gz * gz) - o[9]
+
+
+@njit(cache=True)
+def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, j0, j1):
+    """Least clearance (m) over obstacles ``j0 .. j1 - 1`` at time ``t`` (s) of the
+    turn, and the obstacle it comes from."""
+    best, arg = np.inf, -1
     for j in range(j0, j1):
-        cx = tobs[j, 0] + tobs[j, 3] * t + tobs[j, 6] * h
-        cy = tobs[j, 1] + tobs[j, 4] * t + tobs[j, 7] * h
-        cz = tobs[j, 2] + tobs[j, 5] * t + tobs[j, 8] * h
-        gx, gy, gz = x - cx, y - cy, z - cz
-        c = math.sqrt(gx * gx + gy * gy + gz * gz) - tobs[j, 9]
+        c = _turn_clear(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs[j])
         if c < best:
-            best = c
-    return best
+            best, arg = c, j
+    return best, arg
 
 
 @njit(cache=True)
 def _turn_many(idx, X, Y, Z, turn, tobs, v_avg) -> np.ndarray:
     out = np.empty(idx.size)
+    order = np.arange(tobs.shape[0])
     for m in range(idx.size):
         i = idx[m]
-        out[m] = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(False), np.int64(1),
-                           np.int64(-1))  # fmt: skip
+        out[m] = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(False),
+                           np.bool_(False), order)[0]  # fmt: skip
     return out
 
 
 @njit(cache=True)
 def _ranked_first_pass(
-    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, turn, tobs, stride
+    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, turn, tobs, probe, record
 ):
     """The first candidate in ascending key order whose flight passes: (rank,
     candidate), or (-1, -1). Keys end in the candidate index (``key % N``), so
-    the sorted key values give the order. Every candidate visited gets an
-    upper bound on its clearance in ``bound`` and its kind in ``state``. With a
+    the sorted key values give the order. With ``record``, every candidate
+    visited gets an upper bound on its clearance in ``bound`` and its kind in
+    ``state`` (for the largest-clearance fallback); without it only those the
+    screen passes do (scattered writes cost more than the screen). With a
     turn model (``tobs`` not empty, :func:`_turn_one`), a candidate must also pass
     its turning flight; its clearance is then the smaller of the two (for one
     the turn rejects, an upper bound <= 0: the largest-clearance fallback
     ranks those by it).
 
-    Candidates are taken in blocks: their own-obstacle screens first, in one
-    vectorised loop, then one by one in rank order (:func:`_visit` for those
-    the own screen does not reject; consecutive candidates are usually
-    rejected by the same obstacle, so it is screened first)."""
+    Candidates are taken in blocks of consecutive ranks and screened as a
+    cascade (:func:`_block_screen`): one obstacle at a time over the block's
+    survivors, each pass a loop over contiguous arrays that the compiler
+    vectorises. A screen bound <= 0 is a
+    true rejection, so the block's first candidate (by rank) that passes the
+    full check is among the cascade's survivors; those are then checked one
+    by one in rank order (:func:`_visit`), exactly as without the cascade.
+    The chosen candidate, its rank and its bound are the same; candidates of
+    the block ranked after it may carry bounds the walk did not need."""
     n = sorted_keys.size
-    own_first = source.size > 0 or obs.shape[0] == 1
+    n_obs = obs.shape[0]
     idx = np.empty(_BLOCK, dtype=np.int64)
-    own = np.empty(_BLOCK)
+    fl = np.empty((6, _BLOCK))  # per candidate: v_p (3), |v_p|^2, t_go, least screen value
+    val = np.empty(_BLOCK)  # screen values of a pass
+    alive = np.empty(_BLOCK, dtype=np.int64)
+    hits = np.zeros(n_obs, dtype=np.int64)
+    order = np.arange(n_obs)
     last = np.int64(-1)  # not a literal: one compiled _visit
+    thits = np.zeros(tobs.shape[0], dtype=np.int64)
+    torder = np.arange(tobs.shape[0])
     for s0 in range(0, n, _BLOCK):
         b = min(n, s0 + _BLOCK) - s0
         for m in range(b):
             idx[m] = sorted_keys[s0 + m] % n
-        if own_first:
-            _own_bounds(idx[:b], X, Y, Z, r, obs, v_avg, step, source, own)
-        for m in range(b):
-            i = idx[m]
-            if own_first and own[m] <= 0.0:
-                bound[i] = own[m]
-                state[i] = _SCREENED
-                continue
-            ok, last = _visit(i, X, Y, Z, r, obs, v_avg, step, source, bound, state, last,
-                              turn, tobs, stride)  # fmt: skip
+        n_alive = _block_screen(idx, b, X, Y, Z, r, obs, v_avg, step, source, bound, state,
+                                fl, val, alive, hits, order, record)  # fmt: skip
+        for q in range(n_alive):
+            m = alive[q]
+            ok, last = _visit(idx[m], fl[5, q], X, Y, Z, r, obs, v_avg, step, source, bound,
+                              state, last, torder, thits, turn, tobs, probe)  # fmt: skip
             if ok:
-                return s0 + m, i
+                return s0 + m, idx[m]
     return -1, -1
+
+
+@njit(cache=True, error_model="numpy")
+def _block_screen(idx, b, X, Y, Z, r, obs, v_avg, step, source, bound, state, fl, val, alive,
+                  hits, order, record) -> int:  # fmt: skip
+    """Screen candidates ``idx[:b]`` as a cascade; their block positions that
+    survive every obstacle's screen go to ``alive`` (in rank order), their
+    least screen value to ``fl[5]`` (same order), and their number is returned.
+
+    The obstacles are screened one at a time, in decreasing number of
+    rejections so far (``hits``, over the walk), each over the survivors of
+    the one before. The survivors' flights are kept compacted in ``fl``, so
+    that each pass is a loop over contiguous arrays, and the compaction is
+    branch-free. With ``record``, a rejected candidate's bound (<= 0) goes to
+    ``bound`` with the kind the walk without the cascade gives it:
+    ``_SCREENED`` when its own obstacle rejected it, else ``_PARTIAL`` (a
+    survivor's entries are written too, and overwritten by :func:`_visit`).
+    (No division here can be by zero in practice, see :func:`_screen_one`; the
+    numpy error model lets the loops vectorise and changes no value.)"""
+    n_obs = obs.shape[0]
+    for m in range(b):
+        i = idx[m]
+        w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
+        fl[0, m], fl[1, m], fl[2, m], fl[3, m], fl[4, m] = w0, w1, w2, vv, t_go
+        fl[5, m] = np.inf
+        alive[m] = m
+    # Obstacles by decreasing rejection count so far (insertion sort, stable).
+    for a in range(1, n_obs):
+        j = order[a]
+        c = a
+        while c > 0 and hits[order[c - 1]] < hits[j]:
+            order[c] = order[c - 1]
+            c -= 1
+        order[c] = j
+    single = n_obs == 1
+    n_alive = b
+    for a in range(n_obs):
+        if n_alive == 0:
+            break
+        j = order[a]
+        oc = _row(obs[j])  # the row in registers: the loop below vectorises
+        for q in range(n_alive):
+            val[q] = _screen_one(oc, fl[0, q], fl[1, q], fl[2, q], fl[3, q], fl[4, q], step)
+        kept = 0
+        n_rej = 0
+        if record:
+            for q in range(n_alive):
+                i = idx[alive[q]]
+                own = source[i] if source.size else (np.int64(0) if single else np.int64(-1))
+                bound[i] = val[q]
+                state[i] = _SCREENED if own == j else _PARTIAL
+        for q in range(n_alive):
+            m = alive[q]
+            v = val[q]
+            alive[kept] = m
+            for c in range(5):
+                fl[c, kept] = fl[c, q]
+            fl[5, kept] = min(fl[5, q], v)
+            ok = v > 0.0
+            kept += ok
+            n_rej += not ok
+        hits[j] += n_rej
+        n_alive = kept
+    return n_alive
 
 
 @njit(cache=True)
@@ -767,19 +867,26 @@ def first_passing(
     if checker.obs.shape[0] == 0:
         first = int(np.argmin(keys))
         return SelectionResult(first, True, 0, np.inf)
-    bound = np.full(n, np.inf)  # upper bounds on clearance, of the kind in `state`
-    state = np.full(n, _PARTIAL, dtype=np.int8)
+    # Upper bounds on clearance, of the kind in `state`: the walk writes them for
+    # every candidate it visits, and only visited ones are read (all of them
+    # when none passes).
+    bound = np.empty(n)
+    state = np.empty(n, dtype=np.int8)
     args = checker._args()
     turn, tobs = checker._turn
-    # The turn of a candidate is probed coarsely first (a faster rejection)
-    # unless the largest-clearance fallback may rank rejections by their bounds.
-    stride = 1 if find_best else _TURN_PROBE_STRIDE
-    rank, i = _ranked_first_pass(
-        np.sort(keys), *args, checker._source, bound, state, turn, tobs, stride)
+    # The turn of a candidate is probed before its exact straight check (a faster
+    # rejection) unless the largest-clearance fallback may rank rejections by
+    # their bounds.
+    probe = not find_best
+    sorted_keys = np.sort(keys)
+    walk = (sorted_keys, *args, checker._source, bound, state, turn, tobs, probe)
+    rank, i = _ranked_first_pass(*walk, False)
     if rank >= 0:
         return SelectionResult(int(i), True, int(rank), float(bound[i]))
     if not find_best:
         return SelectionResult(None, False, n, -np.inf)
+    # Nothing passed: the walk again, recording every candidate's bound.
+    _ranked_first_pass(*walk, True)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound
     # (bounds are >= exact values, so nothing within the tie tolerance is missed).
     _complete_bounds(*args, checker._source, bound, state)

@@ -78,11 +78,13 @@ always resolves the same way.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.guidance.prediction import (
     as_vector3,
@@ -144,6 +146,12 @@ class CircleSet:
     degenerate: np.ndarray
 
 
+@lru_cache(maxsize=1)
+def _default_tube() -> TubeParams:
+    """The default :class:`TubeParams` (eq. 16), built and validated once (frozen)."""
+    return TubeParams()
+
+
 def phi_grid(n_phi: int) -> np.ndarray:
     """Uniform grid of ``n_phi`` angles over [0, 2 pi), rad (eq. 10)."""
     return np.arange(n_phi) * (2.0 * np.pi / n_phi)
@@ -162,27 +170,96 @@ class _Circles:
 
     def points(self, n_phi: int) -> np.ndarray:
         """Eq. (10) for every circle, component-major (3, K, n_phi)."""
-        k = self.radii.shape[0]
-        rows = np.empty((3, k, 3))
-        rows[:, :, 0], rows[:, :, 1], rows[:, :, 2] = self.d1, self.d2, self.centres
-        # One matrix product writes every candidate once: far faster than broadcasting.
-        return (rows.reshape(-1, 3) @ _trig(n_phi)).reshape(3, k, n_phi)  # eq. (10)
+        return self.candidates(n_phi, np.zeros(3))[0].reshape(3, -1, n_phi)
 
-    def goal_distances(self, n_phi: int, goal: np.ndarray) -> np.ndarray:
-        """d_s of eq. (11) for every candidate, (K * n_phi,).
+    def candidates(
+        self,
+        n_phi: int,
+        goal: np.ndarray,
+        owner_ids: np.ndarray | None = None,
+        origin: np.ndarray | None = None,
+        reach: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eq. (10) for every circle and eq. (11) for every candidate, in one
+        compiled pass.
 
-        ``|c + cos d1 + sin d2 - g|^2 = |c - g|^2 + r^2 + 2 cos (c-g).d1 + 2 sin (c-g).d2``
-        (|d1| = |d2| = r, d1 . d2 = 0): one matrix product, no pass over the
-        three coordinates of every candidate.
+        Parameters
+        ----------
+        n_phi : int
+            Candidates per circle.
+        goal : ndarray, shape (3,)
+            Goal, NED, m.
+        owner_ids : ndarray of int, shape (m,), optional
+            Obstacle index reported for each circle owner (default: the owner).
+        origin : ndarray, shape (3,), optional
+            With ``reach`` > 0: candidates nearer than ``reach`` (m) to
+            ``origin`` (NED, m) are moved out to that distance along their
+            direction from it, after d_s (tube-safe's look-ahead).
+        reach : float
+            See ``origin``, m; 0 moves nothing.
+
+        Returns
+        -------
+        cand : ndarray, shape (3, K * n_phi)
+            Candidates, component-major, circle by circle, NED, m.
+        d_s : ndarray, shape (K * n_phi,)
+            Their goal distances (of the points before any move), m.
+        source : ndarray of int, shape (K * n_phi,)
+            Obstacle of each candidate.
         """
-        cg = self.centres - goal[:, None]
-        rows = np.empty((self.radii.shape[0], 3))
-        rows[:, 0] = 2.0 * (cg[0] * self.d1[0] + cg[1] * self.d1[1] + cg[2] * self.d1[2])
-        rows[:, 1] = 2.0 * (cg[0] * self.d2[0] + cg[1] * self.d2[1] + cg[2] * self.d2[2])
-        rows[:, 2] = cg[0] * cg[0] + cg[1] * cg[1] + cg[2] * cg[2] + self.radii * self.radii
-        d2 = rows @ _trig(n_phi)
-        np.maximum(d2, 0.0, out=d2)
-        return np.sqrt(d2, out=d2).reshape(-1)  # eq. (11)
+        k = self.radii.shape[0]
+        cand = np.empty((3, k * n_phi))
+        d_s = np.empty(k * n_phi)
+        source = np.empty(k * n_phi, dtype=np.int64)
+        owner = self.owner if owner_ids is None else np.asarray(owner_ids)[self.owner]
+        trig = _trig(n_phi)
+        o = np.zeros(3) if origin is None else origin
+        _candidate_pass(self.centres, self.d1, self.d2, trig[0], trig[1], goal,
+                        owner.astype(np.int64), o, float(reach), cand, d_s, source)  # fmt: skip
+        return cand, d_s, source
+
+
+@njit(cache=True, error_model="numpy")
+def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, cand, d_s,
+                    source) -> None:  # fmt: skip
+    """``cand[:, k n + p] = centres[:, k] + cos[p] d1[:, k] + sin[p] d2[:, k]``
+    (eq. 10; ``d1``, ``d2`` scaled to r_s), ``d_s`` its distance to ``goal``
+    (eq. 11) and ``source`` the circle's ``owner``, every candidate written
+    once; with ``reach`` > 0 the candidate is then moved out to ``reach``
+    from ``origin`` (:func:`pushed_out`). The sums are in that order on every
+    machine (a matrix product's order and fused multiply-adds depend on the
+    BLAS kernel)."""
+    n_phi = cos.size
+    gx, gy, gz = goal[0], goal[1], goal[2]
+    push = reach > 0.0
+    for k in range(centres.shape[1]):
+        cx, cy, cz = centres[0, k], centres[1, k], centres[2, k]
+        ax, ay, az = d1[0, k], d1[1, k], d1[2, k]
+        bx, by, bz = d2[0, k], d2[1, k], d2[2, k]
+        own = owner[k]
+        o = k * n_phi
+        for p in range(n_phi):
+            c, s = cos[p], sin[p]
+            x = cx + (c * ax + s * bx)
+            y = cy + (c * ay + s * by)
+            z = cz + (c * az + s * bz)
+            ex, ey, ez = x - gx, y - gy, z - gz
+            d_s[o + p] = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (11)
+            if push:
+                x, y, z = pushed_out(x, y, z, origin, reach)
+            cand[0, o + p], cand[1, o + p], cand[2, o + p] = x, y, z
+            source[o + p] = own
+
+
+@njit(cache=True, inline="always")
+def pushed_out(x: float, y: float, z: float, r0: np.ndarray, reach: float):
+    """Point ``(x, y, z)`` (NED, m) moved out to ``reach`` (m) from ``r0`` along its
+    own direction if it is nearer (tube-safe's look-ahead); else, or at ``r0``
+    itself, unchanged in value."""
+    d0, d1, d2 = x - r0[0], y - r0[1], z - r0[2]
+    lp = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    scale = max(1.0, reach / max(lp, 1e-9)) if lp > 1e-9 else 1.0
+    return r0[0] + d0 * scale, r0[1] + d1 * scale, r0[2] + d2 * scale
 
 
 @lru_cache(maxsize=8)
@@ -304,7 +381,7 @@ def nominal_circle(
         One circle (K = 1): centre C of eq. (9), radius r_s, normal
         ``unit(v_e(t1))`` of eq. (7).
     """
-    prm = TubeParams() if params is None else params
+    prm = _default_tube() if params is None else params
     return _circle_set(
         as_vector3(r, "r"), as_vector3(p, "p"), as_vector3(v, "v"), as_vector3(a, "a"),
         radius, t1, prm, nominal_only=True,
@@ -346,7 +423,7 @@ def tube_candidates(
     CircleSet
         The nominal circle first (row 0), then the tube circles in time order.
     """
-    prm = TubeParams() if params is None else params
+    prm = _default_tube() if params is None else params
     return _circle_set(
         as_vector3(r, "r"), as_vector3(p, "p"), as_vector3(v, "v"), as_vector3(a, "a"),
         radius, t1, prm, nominal_only=False,
@@ -390,7 +467,7 @@ def tube_aiming_point(
         Non-finite values, wrong shapes or non-positive radii, naming the
         offending argument.
     """
-    prm = TubeParams() if params is None else params
+    prm = _default_tube() if params is None else params
     screened = screen_threats(
         uav_position, uav_velocity, goal, obstacles, prm.detect_step, prm.detect_horizon
     )
@@ -399,8 +476,7 @@ def tube_aiming_point(
     r, v, g, P, V, A, R, t1_all, threat = screened
 
     circles = _circles(r, P[threat], V[threat], A[threat], R[threat], t1_all[threat], prm)
-    cand = circles.points(prm.n_phi).reshape(3, -1)  # (3, N)
-    source = np.repeat(threat[circles.owner], prm.n_phi)
+    cand, d_s, source = circles.candidates(prm.n_phi, g, threat)  # eqs. (10), (11)
     common = dict(
         avoid=True,
         threat_indices=tuple(int(j) for j in threat),
@@ -414,7 +490,6 @@ def tube_aiming_point(
         aim = escape_point(r, P, V, R, prm.escape_margin)
         return GuidanceDecision(aiming_point=aim, fallback="escape", **common)
 
-    d_s = circles.goal_distances(prm.n_phi, g)  # eq. (11)
     keys = ranking_keys(d_s, D_S_QUANTUM_M)
     checker = FlightChecker(r, cand, P, V, A, R, prm.speed_mps, prm.detect_step, source)
     res = first_passing(keys, checker)

@@ -54,12 +54,10 @@ registry for this law (:mod:`tubeavoid.guidance.registry`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
 
 from tubeavoid.guidance.prediction import (
     as_vector3,
@@ -76,7 +74,12 @@ from tubeavoid.guidance.selection import (
     first_passing,
     ranking_keys,
 )
-from tubeavoid.guidance.tube import D_S_QUANTUM_M, _circles, _hold_clearance
+from tubeavoid.guidance.tube import (
+    D_S_QUANTUM_M,
+    _circles,
+    _default_tube,
+    _hold_clearance,
+)
 from tubeavoid.params import TubeParams, TubeSafeParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
 
@@ -84,6 +87,12 @@ HEADING_QUANTUM_RAD = 1e-9
 """Headings equal within this are ties (rad), broken by candidate index."""
 
 __all__ = ["TurnChecker", "escape_direction", "sphere_directions", "tube_safe_aiming_point"]
+
+
+@lru_cache(maxsize=1)
+def _default_safe() -> TubeSafeParams:
+    """The default :class:`TubeSafeParams`, built and validated once (frozen)."""
+    return TubeSafeParams()
 
 
 @lru_cache(maxsize=8)
@@ -160,23 +169,6 @@ def escape_direction(
     score = clear.min(axis=(1, 2))
     best = int(np.argmax(score))
     return u[best].copy(), float(score[best])
-
-
-@njit(cache=True)
-def _push_out(cand: np.ndarray, r0: np.ndarray, reach: float) -> np.ndarray:
-    """Candidates (3, N; NED, m) nearer than ``reach`` (m) to ``r0`` moved out
-    to that distance along their own direction from ``r0``; the others, and
-    one at ``r0`` itself, unchanged in value. A new (3, N) array, one pass."""
-    n = cand.shape[1]
-    out = np.empty((3, n))
-    for i in range(n):
-        d0, d1, d2 = cand[0, i] - r0[0], cand[1, i] - r0[1], cand[2, i] - r0[2]
-        lp = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        scale = max(1.0, reach / max(lp, 1e-9)) if lp > 1e-9 else 1.0
-        out[0, i] = r0[0] + d0 * scale
-        out[1, i] = r0[1] + d1 * scale
-        out[2, i] = r0[2] + d2 * scale
-    return out
 
 
 class TurnChecker(FlightChecker):
@@ -275,8 +267,8 @@ def tube_safe_aiming_point(
     ValueError
         Non-finite values, wrong shapes or non-positive radii, naming the argument.
     """
-    prm = TubeParams() if params is None else params
-    sp = TubeSafeParams() if safe is None else safe
+    prm = _default_tube() if params is None else params
+    sp = _default_safe() if safe is None else safe
     r = as_vector3(uav_position, "uav_position")
     v = as_vector3(uav_velocity, "uav_velocity")
     g = as_vector3(goal, "goal")
@@ -324,10 +316,6 @@ def tube_safe_aiming_point(
         )
         t1 = np.where(np.isfinite(t1s), t1s, t1)
     circles = _circles(r, P[threat], V[threat], A[threat], Rs[threat], t1, prm)
-    cand = circles.points(prm.n_phi).reshape(3, -1)  # (3, N)
-    source = np.repeat(threat[circles.owner], prm.n_phi)
-    common.update(candidates=cand.T, candidate_source=source)
-
     tau = sp.lead_time_s
     if tau > 0.0:
         r0 = r + v * tau
@@ -335,13 +323,13 @@ def tube_safe_aiming_point(
         V0 = predict_obstacle_velocity(V, A, tau)  # eq. (7)
     else:
         r0, P0, V0 = r, P, V
-    d_s = circles.goal_distances(prm.n_phi, g)  # eq. (11)
-    if sp.min_lookahead_s > 0.0:
-        # Candidates nearer than the look-ahead are pushed out along their own
-        # direction: the checked flight and the aiming point lie that far, so
-        # the position loop keeps cruise speed instead of braking onto a point
-        # a few metres ahead. Ranking keeps the tube's d_s.
-        cand = _push_out(cand, r0, speed * sp.min_lookahead_s)
+    # Candidates nearer than the look-ahead are pushed out along their own
+    # direction (in the same pass): the checked flight and the aiming point lie
+    # that far, so the position loop keeps cruise speed instead of braking onto
+    # a point a few metres ahead. Ranking keeps the tube's d_s.
+    reach = speed * sp.min_lookahead_s if sp.min_lookahead_s > 0.0 else 0.0
+    cand, d_s, source = circles.candidates(prm.n_phi, g, threat, r0, reach)  # eqs. (10), (11)
+    common.update(candidate_source=source)
     quantum = D_S_QUANTUM_M
     if sp.ranking == "path":
         # The length of the flight through the aiming point, |c - r0| + |g - c|.
