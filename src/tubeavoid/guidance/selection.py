@@ -106,19 +106,27 @@ def basis_components(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     -------
     d1, d2 : ndarray, shape (3, K)
     """
-    x, y, z = n[0], n[1], n[2]
-    s = np.copysign(1.0, z)
-    a = -1.0 / (s + z)
-    b = x * y * a
+    n = np.ascontiguousarray(n, dtype=np.float64)
     d1 = np.empty_like(n)
     d2 = np.empty_like(n)
-    d1[0] = 1.0 + s * x * x * a
-    d1[1] = s * b
-    d1[2] = -s * x
-    d2[0] = b
-    d2[1] = s + y * y * a
-    d2[2] = -y
+    _basis_pass(n, d1, d2)
     return d1, d2
+
+
+@njit(cache=True, inline="always")
+def basis_of(x: float, y: float, z: float):
+    """:func:`basis_components` of one unit vector: (d1 x, y, z, d2 x, y, z)."""
+    s = math.copysign(1.0, z)
+    a = -1.0 / (s + z)
+    b = x * y * a
+    return 1.0 + s * x * x * a, s * b, -s * x, b, s + y * y * a, -y
+
+
+@njit(cache=True)
+def _basis_pass(n, d1, d2) -> None:
+    for k in range(n.shape[1]):
+        d1[0, k], d1[1, k], d1[2, k], d2[0, k], d2[1, k], d2[2, k] = basis_of(
+            n[0, k], n[1, k], n[2, k])
 
 
 def orthonormal_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

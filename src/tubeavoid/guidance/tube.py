@@ -94,7 +94,7 @@ from tubeavoid.guidance.prediction import (
 from tubeavoid.guidance.selection import (
     CheckVerdict,
     FlightChecker,
-    basis_components,
+    basis_of,
     escape_point,
     first_passing,
     ranking_keys,
@@ -162,11 +162,10 @@ class _Circles:
 
     __slots__ = ("centres", "normals", "radii", "times", "owner", "slow", "d1", "d2")
 
-    def __init__(self, centres, normals, radii, times, owner, slow):
+    def __init__(self, centres, normals, radii, times, owner, slow, d1, d2):
         self.centres, self.normals, self.radii = centres, normals, radii
         self.times, self.owner, self.slow = times, owner, slow
-        d1, d2 = basis_components(normals)
-        self.d1, self.d2 = d1 * radii, d2 * radii  # scaled to r_s (eq. 10)
+        self.d1, self.d2 = d1, d2  # scaled to r_s (eq. 10)
 
     def points(self, n_phi: int) -> np.ndarray:
         """Eq. (10) for every circle, component-major (3, K, n_phi)."""
@@ -271,65 +270,119 @@ def _trig(n_phi: int) -> np.ndarray:
     return out
 
 
-def _unit_or_up(x: np.ndarray) -> np.ndarray:
-    """Unit columns of ``x`` (3, k); a zero column (UAV exactly at a predicted
-    centre, no line of sight) becomes up, -z in NED."""
-    norm = np.sqrt((x * x).sum(axis=0))
-    up = np.array([0.0, 0.0, -1.0])[:, None]
-    return np.where(norm > 1e-9, x / np.maximum(norm, 1e-300), up)
-
-
 def _circles(r, P, V, A, R, t1, params: TubeParams) -> _Circles:
     """Nominal and tube circles of m obstacles (P, V, A (m, 3); R, t1 (m,)).
 
     Ordered obstacle by obstacle: its nominal circle (eqs. 5-10), then its
-    tube circles by increasing time (Sec. III-B).
+    tube circles by increasing time (Sec. III-B). One compiled pass
+    (:func:`_circle_pass`).
     """
-    m = t1.shape[0]
     k_max = int(np.floor(params.tube_half_length / params.tube_step + 1e-9))
-    offsets = np.arange(-k_max, k_max + 1) * params.tube_step
-    # Column 0: the nominal circle at t1; columns 1..: the tube.
-    times = np.empty((m, offsets.size + 1))
-    times[:, 0] = t1
-    times[:, 1:] = t1[:, None] + offsets
-    valid = times >= -1e-9
-    np.maximum(times, 0.0, out=times)
-    half_tt = 0.5 * times * times
-    PT, VT, AT = P.T[:, :, None], V.T[:, :, None], A.T[:, :, None]
-    centres = PT + times * VT + half_tt * AT  # eq. (2), (3, m, L+1)
-    vel = VT + times * AT  # eq. (7)
-    speed = np.sqrt((vel * vel).sum(axis=0))
-    slow = speed < params.min_obstacle_speed
-    normals = vel / np.where(slow, 1.0, speed)
-    if slow.any():
-        normals[:, slow] = _unit_or_up(r[:, None] - centres[:, slow])
-    # Nominal circle: eqs. (5)-(9). A coincides with B': take eta = 0.
-    los = r[:, None] - centres[:, :, 0]
-    los_len = np.sqrt((los * los).sum(axis=0))
-    r_a = np.where(los_len > 1e-9, los / np.maximum(los_len, 1e-300), normals[:, :, 0])  # eq. (5)
-    cos_eta = np.clip((r_a * normals[:, :, 0]).sum(axis=0), -1.0, 1.0)  # eq. (6)
-    centres[:, :, 0] += (R * cos_eta) * normals[:, :, 0]  # eqs. (8)-(9)
-    # Momentarily static sphere in the tube: tangent-plane circle facing the UAV (eta = 0).
-    slow_tube = slow.copy()
-    slow_tube[:, 0] = False
-    if slow_tube.any():
-        rows = np.nonzero(slow_tube)[0]
-        centres[:, slow_tube] += R[rows] * normals[:, slow_tube]
-    # A tube that is slow throughout would only repeat the nominal circle: drop it.
-    static = np.all(slow[:, 1:] | ~valid[:, 1:], axis=1)
-    keep = valid
-    keep[static, 1:] = False
-    keep[:, 0] = True
-    flat = keep.ravel()
-    owner = np.repeat(np.arange(m), keep.sum(axis=1))
-    return _Circles(
-        centres.reshape(3, -1)[:, flat],
-        normals.reshape(3, -1)[:, flat],
-        R[owner],
-        times.ravel()[flat],
-        owner,
-        slow.ravel()[flat],
-    )
+    out = _circle_pass(
+        np.ascontiguousarray(r, dtype=np.float64), np.ascontiguousarray(P, dtype=np.float64),
+        np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
+        np.ascontiguousarray(R, dtype=np.float64), np.ascontiguousarray(t1, dtype=np.float64),
+        k_max, float(params.tube_step), float(params.min_obstacle_speed),
+    )  # fmt: skip
+    return _Circles(*out)
+
+
+@njit(cache=True)
+def _circle_pass(r, P, V, A, R, t1, k_max, t_p, min_speed):
+    """The circles of :func:`_circles`: (centres, normals, radii, times, owner,
+    slow, d1, d2), geometry component-major (3, K), d1 and d2 scaled to r_s.
+
+    Per obstacle, column 0 is the nominal circle at t1 (eqs. 5-9), columns
+    1..2 k_max + 1 the tube at ``t1 + k t_p``, k = -k_max..k_max, kept where
+    that time is >= 0 (-1e-9), clamped to 0; all but the nominal one are
+    dropped when the tube is slow throughout. The centre is eq. (2), the
+    normal the unit predicted velocity (eq. 7), or below ``min_speed`` the
+    unit line of sight from the centre to the UAV (up, -z, if there is none)
+    with the circle moved to the tangent plane facing the UAV (eta = 0). The
+    arithmetic is that of the numpy form it replaces, operation for operation."""
+    m = t1.shape[0]
+    L = 2 * k_max + 2
+    cen = np.empty((3, m * L))
+    nor = np.empty((3, m * L))
+    tim = np.empty(m * L)
+    slo = np.empty(m * L, dtype=np.bool_)
+    keep = np.empty(m * L, dtype=np.bool_)
+    for j in range(m):
+        px, py, pz = P[j, 0], P[j, 1], P[j, 2]
+        vx, vy, vz = V[j, 0], V[j, 1], V[j, 2]
+        ax, ay, az = A[j, 0], A[j, 1], A[j, 2]
+        static = True
+        for c in range(L):
+            t = t1[j] if c == 0 else t1[j] + (c - 1 - k_max) * t_p
+            ok = t >= -1e-9
+            t = max(t, 0.0)
+            h = 0.5 * t * t
+            x = px + t * vx + h * ax  # eq. (2)
+            y = py + t * vy + h * ay
+            z = pz + t * vz + h * az
+            ux, uy, uz = vx + t * ax, vy + t * ay, vz + t * az  # eq. (7)
+            speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+            slow = speed < min_speed
+            if slow:
+                # Line of sight from the predicted centre to the UAV (up if none).
+                lx, ly, lz = r[0] - x, r[1] - y, r[2] - z
+                norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+                if norm > 1e-9:
+                    d = max(norm, 1e-300)
+                    nx, ny, nz = lx / d, ly / d, lz / d
+                else:
+                    nx, ny, nz = 0.0, 0.0, -1.0
+            else:
+                nx, ny, nz = ux / speed, uy / speed, uz / speed
+            if c == 0:
+                # Nominal circle: eqs. (5)-(9). A coincides with B': take eta = 0.
+                lx, ly, lz = r[0] - x, r[1] - y, r[2] - z
+                ll = math.sqrt(lx * lx + ly * ly + lz * lz)
+                if ll > 1e-9:
+                    d = max(ll, 1e-300)
+                    rax, ray, raz = lx / d, ly / d, lz / d  # eq. (5)
+                else:
+                    rax, ray, raz = nx, ny, nz
+                ce = min(max(rax * nx + ray * ny + raz * nz, -1.0), 1.0)  # eq. (6)
+                off = R[j] * ce
+                x, y, z = x + off * nx, y + off * ny, z + off * nz  # eqs. (8)-(9)
+            elif slow:
+                # Momentarily static sphere in the tube: tangent-plane circle facing the UAV.
+                x, y, z = x + R[j] * nx, y + R[j] * ny, z + R[j] * nz
+            if c > 0 and not (slow or not ok):
+                static = False
+            q = j * L + c
+            cen[0, q], cen[1, q], cen[2, q] = x, y, z
+            nor[0, q], nor[1, q], nor[2, q] = nx, ny, nz
+            tim[q], slo[q], keep[q] = t, slow, ok or c == 0
+        if static:
+            # A tube that is slow throughout would only repeat the nominal circle.
+            for c in range(1, L):
+                keep[j * L + c] = False
+    k = 0
+    for q in range(m * L):
+        k += keep[q]
+    centres, normals = np.empty((3, k)), np.empty((3, k))
+    d1, d2 = np.empty((3, k)), np.empty((3, k))
+    radii, times = np.empty(k), np.empty(k)
+    owner = np.empty(k, dtype=np.int64)
+    slow_out = np.empty(k, dtype=np.bool_)
+    o = 0
+    for q in range(m * L):
+        if not keep[q]:
+            continue
+        j = q // L
+        x, y, z = nor[0, q], nor[1, q], nor[2, q]
+        for c in range(3):
+            centres[c, o], normals[c, o] = cen[c, q], nor[c, q]
+        radii[o], times[o], owner[o], slow_out[o] = R[j], tim[q], j, slo[q]
+        # The fixed basis of the circle's plane, scaled to r_s (eq. 10).
+        e0, e1, e2, f0, f1, f2 = basis_of(x, y, z)
+        rr = R[j]
+        d1[0, o], d1[1, o], d1[2, o] = e0 * rr, e1 * rr, e2 * rr
+        d2[0, o], d2[1, o], d2[2, o] = f0 * rr, f1 * rr, f2 * rr
+        o += 1
+    return centres, normals, radii, times, owner, slow_out, d1, d2
 
 
 def _circle_set(r, p, v, a, radius, t1, params, nominal_only: bool) -> CircleSet:
