@@ -333,3 +333,34 @@ def test_candidates_are_pooled_and_checked_against_non_threatening_obstacles():
     assert pooled.threat_indices == (0, 1)
     assert set(np.unique(pooled.candidate_source)) == {0, 1}
     assert _brute_clearance(r, pooled.aiming_point, [threat, second]) > 0.0
+
+
+@pytest.mark.parametrize("goal_x", [30.0, 1e5, 1e9, 1e13])
+def test_candidate_pass_gives_eq_10_points_goal_distances_and_ranking_keys(goal_x):
+    from tubeavoid.guidance.selection import ranking_keys
+    from tubeavoid.guidance.tube import D_S_QUANTUM_M, _circles, phi_grid
+
+    prm = TubeParams()
+    r = np.zeros(3)
+    P = np.array([[15.0, 6.0, 0.0], [12.0, -5.0, 1.0]])
+    V = np.array([[0.0, -2.0, 0.0], [0.5, 2.0, 0.0]])
+    A = np.array([[0.0, 0.1, 0.0], [0.0, 0.0, 0.2]])
+    R = np.array([3.0, 2.5])
+    t1 = np.array([3.1, 2.2])
+    circles = _circles(r, P, V, A, R, t1, prm)
+    goal = np.array([goal_x, 0.0, 0.0])
+    cand, d_s, source, keys = circles.candidates(prm.n_phi, goal, np.array([4, 7]))
+    phi = phi_grid(prm.n_phi)
+    want = (circles.centres[:, :, None] + np.cos(phi) * circles.d1[:, :, None]
+            + np.sin(phi) * circles.d2[:, :, None]).reshape(3, -1)  # eq. (10)
+    np.testing.assert_allclose(cand, want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(d_s, np.linalg.norm(cand - goal[:, None], axis=0), rtol=1e-15)
+    np.testing.assert_array_equal(source, np.where(circles.owner == 0, 4, 7).repeat(prm.n_phi))
+    # The same keys as ranking_keys, also where the quantum must be coarsened (1e13 m).
+    np.testing.assert_array_equal(keys, ranking_keys(d_s, D_S_QUANTUM_M))
+    # Each candidate lies on its circle: distance r_s from the centre, in the plane.
+    c = np.repeat(circles.centres, prm.n_phi, axis=1)
+    n = np.repeat(circles.normals, prm.n_phi, axis=1)
+    radii = np.repeat(circles.radii, prm.n_phi)
+    np.testing.assert_allclose(np.linalg.norm(cand - c, axis=0), radii, atol=1e-9)
+    np.testing.assert_allclose(((cand - c) * n).sum(axis=0), 0.0, atol=1e-9)

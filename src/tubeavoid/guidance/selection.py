@@ -60,7 +60,7 @@ CLEARANCE_TIE_M = 1e-9
 """Clearances within this of the best count as ties in the fallback, m (ties go
 to the lowest rank)."""
 
-_MAX_KEY = 2**62
+MAX_KEY = 2**62
 """Composite keys stay below this (int64 headroom)."""
 
 _NEWTON_STEPS = 1
@@ -171,7 +171,7 @@ def ranking_keys(score: np.ndarray, quantum: float) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     top = float(score.max())
     # Coarsen the quantum only for absurdly large scores, so keys never overflow.
-    q = max(quantum, top * (n + 1) / _MAX_KEY)
+    q = max(quantum, top * (n + 1) / MAX_KEY)
     if math.isfinite(top) and score.dtype == np.float64:
         keys = np.empty(n, dtype=np.int64)
         if _keys_into(score, q, keys):
@@ -187,10 +187,20 @@ def _keys_into(score: np.ndarray, q: float, out: np.ndarray) -> bool:
     n = score.size
     ok = True
     for i in range(n):
-        x = (score[i] / q + _RINT_SHIFT) - _RINT_SHIFT
-        ok &= (x >= 0.0) & (x < 2.0**51)
-        out[i] = np.int64(x if x < 2.0**51 else 0.0) * n + i
+        key, valid = rank_key(score[i], q, n, i)
+        out[i] = key
+        ok &= valid
     return ok
+
+
+@njit(cache=True, inline="always")
+def rank_key(score: float, q: float, n: int, i: int):
+    """Key ``rint(score / q) * n + i`` of candidate ``i`` of ``n`` and whether it
+    is valid (``score / q`` in [0, 2^51), where the rint of :data:`_RINT_SHIFT`
+    is exact)."""
+    x = (score / q + _RINT_SHIFT) - _RINT_SHIFT
+    valid = (x >= 0.0) & (x < 2.0**51)
+    return np.int64(x if x < 2.0**51 else 0.0) * n + i, valid
 
 
 def iter_ranked_chunks(keys: np.ndarray, first: int = 4096) -> Iterator[tuple[int, np.ndarray]]:

@@ -92,11 +92,13 @@ from tubeavoid.guidance.prediction import (
     screen_threats,
 )
 from tubeavoid.guidance.selection import (
+    MAX_KEY,
     CheckVerdict,
     FlightChecker,
     basis_of,
     escape_point,
     first_passing,
+    rank_key,
     ranking_keys,
 )
 from tubeavoid.params import TubeParams
@@ -205,32 +207,45 @@ class _Circles:
             Their goal distances (of the points before any move), m.
         source : ndarray of int, shape (K * n_phi,)
             Obstacle of each candidate.
+        keys : ndarray of int64, shape (K * n_phi,)
+            :func:`~tubeavoid.guidance.selection.ranking_keys` of ``d_s`` with
+            the quantum :data:`D_S_QUANTUM_M` (written by the same pass).
         """
         k = self.radii.shape[0]
-        cand = np.empty((3, k * n_phi))
-        d_s = np.empty(k * n_phi)
-        source = np.empty(k * n_phi, dtype=np.int64)
+        n = k * n_phi
+        cand = np.empty((3, n))
+        d_s = np.empty(n)
+        source = np.empty(n, dtype=np.int64)
+        keys = np.empty(n, dtype=np.int64)
         owner = self.owner if owner_ids is None else np.asarray(owner_ids)[self.owner]
         trig = _trig(n_phi)
         o = np.zeros(3) if origin is None else origin
-        _candidate_pass(self.centres, self.d1, self.d2, trig[0], trig[1], goal,
-                        owner.astype(np.int64), o, float(reach), cand, d_s, source)  # fmt: skip
-        return cand, d_s, source
+        top, ok = _candidate_pass(self.centres, self.d1, self.d2, trig[0], trig[1], goal,
+                                  owner.astype(np.int64), o, float(reach), D_S_QUANTUM_M, cand,
+                                  d_s, source, keys)  # fmt: skip
+        if not (ok and top * (n + 1) / MAX_KEY <= D_S_QUANTUM_M):
+            # Absurd distances: ranking_keys coarsens the quantum (or falls back).
+            keys = ranking_keys(d_s, D_S_QUANTUM_M)
+        return cand, d_s, source, keys
 
 
 @njit(cache=True, error_model="numpy")
-def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, cand, d_s,
-                    source) -> None:  # fmt: skip
+def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quantum, cand, d_s,
+                    source, keys):  # fmt: skip
     """``cand[:, k n + p] = centres[:, k] + cos[p] d1[:, k] + sin[p] d2[:, k]``
     (eq. 10; ``d1``, ``d2`` scaled to r_s), ``d_s`` its distance to ``goal``
-    (eq. 11) and ``source`` the circle's ``owner``, every candidate written
-    once; with ``reach`` > 0 the candidate is then moved out to ``reach``
-    from ``origin`` (:func:`pushed_out`). The sums are in that order on every
-    machine (a matrix product's order and fused multiply-adds depend on the
-    BLAS kernel)."""
+    (eq. 11), ``keys`` its ranking key (:func:`rank_key` with ``quantum``) and
+    ``source`` the circle's ``owner``, every candidate written once; with
+    ``reach`` > 0 the candidate is then moved out to ``reach`` from ``origin``
+    (:func:`pushed_out`). The sums are in that order on every machine (a
+    matrix product's order and fused multiply-adds depend on the BLAS
+    kernel). Returns (largest d_s, every key valid)."""
     n_phi = cos.size
+    n = keys.size
     gx, gy, gz = goal[0], goal[1], goal[2]
     push = reach > 0.0
+    top = 0.0
+    ok = True
     for k in range(centres.shape[1]):
         cx, cy, cz = centres[0, k], centres[1, k], centres[2, k]
         ax, ay, az = d1[0, k], d1[1, k], d1[2, k]
@@ -243,11 +258,17 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, cand,
             y = cy + (c * ay + s * by)
             z = cz + (c * az + s * bz)
             ex, ey, ez = x - gx, y - gy, z - gz
-            d_s[o + p] = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (11)
+            ds = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (11)
+            d_s[o + p] = ds
+            top = max(top, ds)
+            key, valid = rank_key(ds, quantum, n, o + p)
+            keys[o + p] = key
+            ok &= valid
             if push:
                 x, y, z = pushed_out(x, y, z, origin, reach)
             cand[0, o + p], cand[1, o + p], cand[2, o + p] = x, y, z
             source[o + p] = own
+    return top, ok
 
 
 @njit(cache=True, inline="always")
@@ -529,7 +550,7 @@ def tube_aiming_point(
     r, v, g, P, V, A, R, t1_all, threat = screened
 
     circles = _circles(r, P[threat], V[threat], A[threat], R[threat], t1_all[threat], prm)
-    cand, d_s, source = circles.candidates(prm.n_phi, g, threat)  # eqs. (10), (11)
+    cand, d_s, source, keys = circles.candidates(prm.n_phi, g, threat)  # eqs. (10), (11)
     common = dict(
         avoid=True,
         threat_indices=tuple(int(j) for j in threat),
@@ -543,7 +564,6 @@ def tube_aiming_point(
         aim = escape_point(r, P, V, R, prm.escape_margin)
         return GuidanceDecision(aiming_point=aim, fallback="escape", **common)
 
-    keys = ranking_keys(d_s, D_S_QUANTUM_M)
     checker = FlightChecker(r, cand, P, V, A, R, prm.speed_mps, prm.detect_step, source)
     res = first_passing(keys, checker)
     common["candidate_verdict"] = CheckVerdict(checker)  # for logs only

@@ -328,7 +328,7 @@ def tube_safe_aiming_point(
     # that far, so the position loop keeps cruise speed instead of braking onto
     # a point a few metres ahead. Ranking keeps the tube's d_s.
     reach = speed * sp.min_lookahead_s if sp.min_lookahead_s > 0.0 else 0.0
-    cand, d_s, source = circles.candidates(prm.n_phi, g, threat, r0, reach)  # eqs. (10), (11)
+    cand, d_s, source, keys = circles.candidates(prm.n_phi, g, threat, r0, reach)  # eqs. (10, 11)
     common.update(candidate_source=source)
     quantum = D_S_QUANTUM_M
     if sp.ranking == "path":
@@ -344,7 +344,8 @@ def tube_safe_aiming_point(
             np.sqrt((rel * rel).sum(axis=0)) * float(np.linalg.norm(to_g)), 1e-12)
         d_s = np.arccos(np.clip(cos, -1.0, 1.0))
         quantum = HEADING_QUANTUM_RAD
-    keys = ranking_keys(d_s, quantum)
+    if sp.ranking != "goal":
+        keys = ranking_keys(d_s, quantum)
     # The checked and flown points (after the look-ahead push) are the candidates.
     common["candidates"] = cand.T
     exit_fallback = sp.full_speed_escape
