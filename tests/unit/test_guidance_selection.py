@@ -187,3 +187,40 @@ def test_ranking_keys_compiled_pass_equals_the_formula(n):
     score[::3] = np.round(score[::3], 5)
     want = np.rint(score / 1e-6).astype(np.int64) * n + np.arange(n)
     assert np.array_equal(ranking_keys(score, 1e-6), want)
+
+
+def test_scratch_buffers_are_reused_grown_and_per_thread():
+    import threading
+
+    from tubeavoid.guidance.selection import scratch
+
+    a = scratch("test_buf", 10)
+    b = scratch("test_buf", 500)
+    assert a.shape == (10,) and b.shape == (500,)
+    assert np.shares_memory(a, b)  # the first buffer (1024 elements) serves both
+    c = scratch("test_buf", 5000)
+    assert c.shape == (5000,) and not np.shares_memory(b, c)  # grown
+    assert scratch("test_buf", 8, np.int8).dtype == np.int8
+    other = {}
+    t = threading.Thread(target=lambda: other.setdefault("buf", scratch("test_buf", 10)))
+    t.start()
+    t.join()
+    assert not np.shares_memory(other["buf"], scratch("test_buf", 10))
+
+
+def test_a_decision_keeps_its_candidates_after_later_calls():
+    from tubeavoid.guidance import ObstacleEstimate, tube_aiming_point
+    from tubeavoid.guidance.tube_safe import tube_safe_aiming_point
+
+    def obs(y):
+        return [ObstacleEstimate(np.array([15.0, y, 0.0]), np.array([0.0, -2.0, 0.0]),
+                                 np.zeros(3), 3.0)]  # fmt: skip
+
+    for fn in (tube_aiming_point, tube_safe_aiming_point):
+        first = fn(np.zeros(3), np.array([3.4, 0, 0]), np.array([30.0, 0, 0]), obs(6.0))
+        kept = (first.candidates.copy(), first.candidate_source.copy(), first.aiming_point.copy())
+        for y in (4.0, 7.0, 5.5):
+            fn(np.zeros(3), np.array([3.4, 0, 0]), np.array([30.0, 0, 0]), obs(y))
+        np.testing.assert_array_equal(first.candidates, kept[0])
+        np.testing.assert_array_equal(first.candidate_source, kept[1])
+        np.testing.assert_array_equal(first.aiming_point, kept[2])

@@ -34,6 +34,7 @@ several times faster on contiguous rows than on (N, 3) with a tiny last axis.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -72,6 +73,27 @@ _BLOCK = 256
 _RINT_SHIFT = 6755399441055744.0
 """1.5 * 2^52: ``(x + s) - s`` is ``rint(x)`` (round half to even) for
 0 <= x < 2^51, in two additions that the compiler vectorises (no fastmath)."""
+
+_SCRATCH = threading.local()
+
+
+def scratch(name: str, n: int, dtype: type = np.float64) -> np.ndarray:
+    """A reusable work array of ``n`` elements (contents undefined), one per
+    thread and name, grown as needed.
+
+    For the selection's arrays that live only within one guidance call (goal
+    distances, keys, bounds): tens of thousands of candidates make them
+    megabytes, and a fresh allocation of that size costs its page faults on
+    every call (about 800 per call at 10 threats, more than the compiled
+    pass that fills them). Never for anything a decision returns.
+    """
+    store = _SCRATCH.__dict__
+    buf = store.get(name)
+    if buf is None or buf.shape[0] < n or buf.dtype != dtype:
+        buf = np.empty(max(n, 1024), dtype=dtype)
+        store[name] = buf
+    return buf[:n]
+
 
 def unit_rows(x: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """Row-normalise ``x`` (..., 3); rows with norm <= eps are left as zeros.
@@ -888,15 +910,17 @@ def first_passing(
     # Upper bounds on clearance, of the kind in `state`: the walk writes them for
     # every candidate it visits, and only visited ones are read (all of them
     # when none passes).
-    bound = np.empty(n)
-    state = np.empty(n, dtype=np.int8)
+    bound = scratch("bound", n)
+    state = scratch("state", n, np.int8)
     args = checker._args()
     turn, tobs = checker._turn
     # The turn of a candidate is probed before its exact straight check (a faster
     # rejection) unless the largest-clearance fallback may rank rejections by
     # their bounds.
     probe = not find_best
-    sorted_keys = np.sort(keys)
+    sorted_keys = scratch("sorted_keys", n, np.int64)
+    np.copyto(sorted_keys, keys)
+    sorted_keys.sort()
     walk = (sorted_keys, *args, checker._source, bound, state, turn, tobs, probe)
     rank, i = _ranked_first_pass(*walk, False)
     if rank >= 0:

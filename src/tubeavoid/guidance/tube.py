@@ -100,6 +100,7 @@ from tubeavoid.guidance.selection import (
     first_passing,
     rank_key,
     ranking_keys,
+    scratch,
 )
 from tubeavoid.params import TubeParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
@@ -204,19 +205,22 @@ class _Circles:
         cand : ndarray, shape (3, K * n_phi)
             Candidates, component-major, circle by circle, NED, m.
         d_s : ndarray, shape (K * n_phi,)
-            Their goal distances (of the points before any move), m.
+            Their goal distances (of the points before any move), m; a work
+            array of the selection (:func:`~tubeavoid.guidance.selection.scratch`),
+            valid until the next call.
         source : ndarray of int, shape (K * n_phi,)
             Obstacle of each candidate.
         keys : ndarray of int64, shape (K * n_phi,)
             :func:`~tubeavoid.guidance.selection.ranking_keys` of ``d_s`` with
-            the quantum :data:`D_S_QUANTUM_M` (written by the same pass).
+            the quantum :data:`D_S_QUANTUM_M` (written by the same pass); a
+            work array as ``d_s``.
         """
         k = self.radii.shape[0]
         n = k * n_phi
         cand = np.empty((3, n))
-        d_s = np.empty(n)
+        d_s = scratch("d_s", n)
         source = np.empty(n, dtype=np.int64)
-        keys = np.empty(n, dtype=np.int64)
+        keys = scratch("keys", n, np.int64)
         owner = self.owner if owner_ids is None else np.asarray(owner_ids)[self.owner]
         trig = _trig(n_phi)
         o = np.zeros(3) if origin is None else origin
