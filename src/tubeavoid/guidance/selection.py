@@ -476,13 +476,14 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop, probe, order):
     :class:`tubeavoid.guidance.tube_safe.TurnChecker`).
 
     With ``stop`` it returns as soon as a rejection is found (then an upper
-    bound, <= 0). Without ``probe`` the samples go in time order, every
-    obstacle at each. With ``probe`` the obstacles go one by one in the order
-    ``order`` (all of them), each over every sample in one vectorised loop
-    without an early exit: most rejections of the walk come from the
-    obstacle that rejected the previous candidates, and often by a shallow
-    dip that only a few samples see. Without a rejection the value is the
-    minimum over all samples and obstacles, whatever the order. (No division
+    bound, <= 0). The samples go in time order, every obstacle at each. With
+    ``probe`` (and ``stop``) a probe goes first: the obstacles one by one in
+    the order ``order``, each counting its samples within r_s over every
+    sample in one vectorised loop without an early exit; the first obstacle
+    with such a sample rejects the flight, with the bound 0 (most rejections
+    of the walk come from the obstacle that rejected the previous candidates,
+    and often by a shallow dip that only a few samples see). Without a
+    rejection the value is the minimum over all samples and obstacles. (No division
     here can be by zero: ``accel`` > 0 and the denominators are clamped, so
     the numpy error model, which lets the loops vectorise, changes no value.)"""
     rx, ry, rz, vx, vy, vz = turn[0], turn[1], turn[2], turn[3], turn[4], turn[5]
@@ -500,16 +501,14 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop, probe, order):
         for a in range(n_obs):
             j = order[a]
             oc = _turn_row(tobs[j])
-            cj = np.inf
+            n_in = 0  # samples within r_s: an integer sum vectorises, a float min does not
             for q in range(1, n_k + 1):
                 t = q * step
                 c = _turn_clear(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, oc)
-                cj = min(cj, c if t <= horizon else np.inf)
-            if cj < best:
-                best, arg = cj, j
-            if stop and best <= 0.0:
-                return best, arg
-        return best, arg
+                n_in += (c <= 0.0) & (t <= horizon)
+            if n_in > 0:
+                return 0.0, j
+        # No rejection: the exact least clearance, in time order below.
     for q in range(1, n_k + 1):
         t = q * step
         if t > horizon:
@@ -569,11 +568,13 @@ def _turn_many(idx, X, Y, Z, turn, tobs, v_avg) -> np.ndarray:
 
 @njit(cache=True)
 def _ranked_first_pass(
-    sorted_keys, X, Y, Z, r, obs, v_avg, step, source, bound, state, turn, tobs, probe, record
-):
-    """The first candidate in ascending key order whose flight passes: (rank,
-    candidate), or (-1, -1). Keys end in the candidate index (``key % N``), so
-    the sorted key values give the order. With ``record``, every candidate
+    sorted_keys, lo, hi, X, Y, Z, r, obs, v_avg, step, source, bound, state, turn, tobs, probe,
+    record,
+):  # fmt: skip
+    """The first candidate of ranks ``lo .. hi - 1`` (``sorted_keys[lo:hi]``,
+    sorted) whose flight passes: (rank, candidate), or (-1, -1). Keys end in
+    the candidate index (``key % N``, N the size of ``sorted_keys``), so the
+    sorted key values give the order. With ``record``, every candidate
     visited gets an upper bound on its clearance in ``bound`` and its kind in
     ``state`` (for the largest-clearance fallback); without it only those the
     screen passes do (scattered writes cost more than the screen). With a
@@ -602,8 +603,8 @@ def _ranked_first_pass(
     last = np.int64(-1)  # not a literal: one compiled _visit
     thits = np.zeros(tobs.shape[0], dtype=np.int64)
     torder = np.arange(tobs.shape[0])
-    for s0 in range(0, n, _BLOCK):
-        b = min(n, s0 + _BLOCK) - s0
+    for s0 in range(lo, hi, _BLOCK):
+        b = min(hi, s0 + _BLOCK) - s0
         for m in range(b):
             idx[m] = sorted_keys[s0 + m] % n
         n_alive = _block_screen(idx, b, X, Y, Z, r, obs, v_avg, step, source, bound, state,
@@ -918,17 +919,27 @@ def first_passing(
     # rejection) unless the largest-clearance fallback may rank rejections by
     # their bounds.
     probe = not find_best
+    # The ranks are sorted lazily, a chunk at a time (doubling): each chunk is
+    # the smallest keys of the rest (an in-place partition), sorted, then walked.
+    # Most walks stop in the first eighth.
     sorted_keys = scratch("sorted_keys", n, np.int64)
     np.copyto(sorted_keys, keys)
-    sorted_keys.sort()
-    walk = (sorted_keys, *args, checker._source, bound, state, turn, tobs, probe)
-    rank, i = _ranked_first_pass(*walk, False)
-    if rank >= 0:
-        return SelectionResult(int(i), True, int(rank), float(bound[i]))
+    walk = (*args, checker._source, bound, state, turn, tobs, probe)
+    lo, size = 0, max(8 * _BLOCK, n // 8)
+    while lo < n:
+        hi = min(n, lo + size)
+        if hi < n:
+            sorted_keys[lo:].partition(hi - lo - 1)
+        sorted_keys[lo:hi].sort()
+        rank, i = _ranked_first_pass(sorted_keys, lo, hi, *walk, False)
+        if rank >= 0:
+            return SelectionResult(int(i), True, int(rank), float(bound[i]))
+        lo, size = hi, 2 * size
     if not find_best:
         return SelectionResult(None, False, n, -np.inf)
-    # Nothing passed: the walk again, recording every candidate's bound.
-    _ranked_first_pass(*walk, True)
+    # Nothing passed: the walk again (now on the fully sorted keys), recording
+    # every candidate's bound.
+    _ranked_first_pass(sorted_keys, 0, n, *walk, True)
     # Nothing passed: exact maximum of the clearance, visiting by decreasing bound
     # (bounds are >= exact values, so nothing within the tie tolerance is missed).
     _complete_bounds(*args, checker._source, bound, state)

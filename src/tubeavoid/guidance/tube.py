@@ -228,7 +228,7 @@ class _Circles:
                                   owner.astype(np.int64), o, float(reach), D_S_QUANTUM_M, cand,
                                   d_s, source, keys)  # fmt: skip
         if not (ok and top * (n + 1) / MAX_KEY <= D_S_QUANTUM_M):
-            # Absurd distances: ranking_keys coarsens the quantum (or falls back).
+            # Absurd distances: ranking_keys may coarsen the quantum (or fall back).
             keys = ranking_keys(d_s, D_S_QUANTUM_M)
         return cand, d_s, source, keys
 
@@ -243,7 +243,9 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quant
     ``reach`` > 0 the candidate is then moved out to ``reach`` from ``origin``
     (:func:`pushed_out`). The sums are in that order on every machine (a
     matrix product's order and fused multiply-adds depend on the BLAS
-    kernel). Returns (largest d_s, every key valid)."""
+    kernel). Returns (an upper bound on the largest d_s, every key valid):
+    per circle ``|centre - goal| + r_s`` (inflated by 1e-12 for rounding), so
+    that the inner loop has no float max reduction and vectorises."""
     n_phi = cos.size
     n = keys.size
     gx, gy, gz = goal[0], goal[1], goal[2]
@@ -256,6 +258,9 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quant
         bx, by, bz = d2[0, k], d2[1, k], d2[2, k]
         own = owner[k]
         o = k * n_phi
+        ux, uy, uz = cx - gx, cy - gy, cz - gz
+        reach_k = math.sqrt(ux * ux + uy * uy + uz * uz) + math.sqrt(ax * ax + ay * ay + az * az)
+        top = max(top, reach_k * (1.0 + 1e-12))
         for p in range(n_phi):
             c, s = cos[p], sin[p]
             x = cx + (c * ax + s * bx)
@@ -264,7 +269,6 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quant
             ex, ey, ez = x - gx, y - gy, z - gz
             ds = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (11)
             d_s[o + p] = ds
-            top = max(top, ds)
             key, valid = rank_key(ds, quantum, n, o + p)
             keys[o + p] = key
             ok &= valid

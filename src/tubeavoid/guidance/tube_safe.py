@@ -91,8 +91,9 @@ __all__ = ["TurnChecker", "escape_direction", "sphere_directions", "tube_safe_ai
 
 @lru_cache(maxsize=1)
 def _default_safe() -> TubeSafeParams:
-    """The default :class:`TubeSafeParams`, built and validated once (frozen)."""
-    return TubeSafeParams()
+    """The default :class:`TubeSafeParams`, resolved against the default
+    controller (its turn acceleration), built and validated once (frozen)."""
+    return TubeSafeParams().resolved()
 
 
 @lru_cache(maxsize=8)
