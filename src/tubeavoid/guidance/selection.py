@@ -11,21 +11,30 @@ rounded to a fixed quantum and ties go to the lowest candidate index
 The pruning of Table 1 walks the ranked list and returns the first candidate
 whose flight passes the check. It is done lazily and exactly:
 
-* the keys are sorted (numpy's vectorised sort of the int64 key values,
-  which end in the candidate index);
-* the ranked candidates are then visited one by one by a compiled loop
-  (numba, cached), which stops at the first that passes. Each is first
-  screened: the squared distance to an obstacle along the flight is a
-  quartic in time, and it is evaluated at the three check samples nearest
-  its closest approach (the linearised one, refined by a Newton step). Those
-  samples belong to the check's own sample set, so a screened-out candidate
-  is a true rejection. The candidate's own obstacle is screened first, the
-  others only if it survives; a survivor is then checked on every sample.
+* the keys are ordered a chunk at a time: the smallest eighth of them (an
+  in-place partition, then numpy's sort of the int64 key values, which end
+  in the candidate index), walked, and only if no candidate there passes,
+  the next chunk (twice as large), and so on;
+* each chunk is walked by a compiled loop (numba, cached) in blocks of 256
+  consecutive ranks. A block is first screened: the squared distance to an
+  obstacle along the flight is a quartic in time, and it is evaluated at the
+  three check samples nearest its closest approach (the linearised one,
+  refined by a Newton step). Those samples belong to the check's own sample
+  set, so a screened-out candidate is a true rejection. The screen is a
+  cascade, one obstacle at a time over the block's survivors (the obstacle
+  that has rejected most so far first), each pass a vectorised loop over
+  contiguous arrays;
+* the survivors are then checked one by one in rank order, on every sample
+  (with a turn model, the turning flight first, probed obstacle by obstacle),
+  and the walk stops at the first that passes.
 
 Typically thousands of candidates (the goal side of a tube) are rejected
 before the first pass; the screen makes each rejection cost a few dozen
-arithmetic operations instead of a hundred samples per obstacle, and the
-loop does no work on the candidates after the chosen one.
+arithmetic operations instead of a hundred samples per obstacle, and the walk
+does no work beyond the block of the chosen candidate. Which candidates are
+screened out, in which order, changes only the work: the verdicts, hence the
+chosen candidate and its rank, are those of checking every candidate in rank
+order on every sample.
 
 Internally candidate arrays are component-major, shape (3, N): numpy is
 several times faster on contiguous rows than on (N, 3) with a tiny last axis.
