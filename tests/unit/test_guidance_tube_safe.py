@@ -319,3 +319,70 @@ def test_push_out_moves_near_candidates_onto_the_lookahead_sphere_only():
     np.testing.assert_allclose(lp[1:][~near[1:]], dist[1:][~near[1:]], rtol=1e-12)
     np.testing.assert_allclose(rel[:, 1:] / lp[1:], d[:, 1:], atol=1e-12)  # same direction
     np.testing.assert_array_equal(out[:, 0], r0)
+
+
+
+def test_slack_levels_skip_half_only_when_no_slack_fails_too():
+    """The decision equals walking the slack levels in order (full, half, none):
+    half the slack is skipped only when no slack fails too (monotone radii)."""
+    import tubeavoid.guidance.tube_safe as ts
+    from tubeavoid.guidance.selection import first_passing
+    from tubeavoid.guidance.tube import _default_tube
+    from tubeavoid.types import ObstacleEstimate
+
+    sp, prm = ts._default_safe(), _default_tube()
+    keys_seen = []
+
+    def spy(keys, checker, find_best=True):
+        keys_seen.append(keys.copy())
+        return first_passing(keys, checker, find_best)
+
+    r, v, goal = np.zeros(3), np.array([3.4, 0.0, 0.0]), np.array([30.0, 0.0, 0.0])
+    rng = np.random.default_rng(3)
+    counts = {}
+    ts.first_passing = spy
+    try:
+        for _ in range(400):
+            obs = []
+            for _ in range(rng.integers(1, 4)):
+                p = rng.normal(size=3) * np.array([6, 4, 2]) + np.array([9, 0, 0])
+                radius = rng.uniform(2, 4)
+                dist = np.linalg.norm(p)
+                if dist < radius + 0.3:
+                    p = p / dist * (radius + rng.uniform(0.3, 1.0))
+                obs.append(ObstacleEstimate(p, rng.normal(size=3) * 1.5, np.zeros(3), radius))
+            keys_seen.clear()
+            d = ts.tube_safe_aiming_point(r, v, goal, obs)
+            if not keys_seen:
+                continue  # no collision course, or an escape from inside an r_s
+            P = np.array([o.position for o in obs])
+            V = np.array([o.velocity for o in obs])
+            A = np.array([o.acceleration for o in obs])
+            R = np.array([o.radius for o in obs])
+            clear_now = np.linalg.norm(r - P, axis=1) - R
+            slack = np.minimum(sp.clearance_slack_m,
+                               np.maximum(sp.slack_fraction * clear_now - 0.01, 0.0))  # fmt: skip
+            tau = sp.lead_time_s
+            r0, P0, V0 = r + v * tau, P + V * tau + 0.5 * A * tau**2, V + A * tau
+            cand = np.ascontiguousarray(d.candidates.T)
+            want = ("best_exit", None, None)
+            for f, name in ((1.0, None), (0.5, "half_slack"), (0.0, "no_slack")):
+                chk = ts.TurnChecker(r0, cand, P0, V0, A, R + f * slack, prm.speed_mps,
+                                     prm.detect_step, d.candidate_source, r_now=r, v_now=v,
+                                     P_now=P, V_now=V, accel=sp.turn_accel,
+                                     delay=sp.turn_delay_s)  # fmt: skip
+                res = first_passing(keys_seen[0], chk, find_best=False)
+                if res.passed:
+                    want = (name, cand[:, res.index], res.n_rejected)
+                    break
+            got = None if d.fallback == "los_normal" else d.fallback
+            counts[want[0]] = counts.get(want[0], 0) + 1
+            assert got == want[0]
+            if want[1] is not None:
+                np.testing.assert_array_equal(d.aiming_point, want[1])
+                assert d.n_pruned == want[2]
+    finally:
+        ts.first_passing = first_passing
+    # The encounters exercise every branch of the level logic.
+    assert counts.get("half_slack", 0) >= 3 and counts.get("no_slack", 0) >= 3
+    assert counts.get("best_exit", 0) >= 3 and counts.get(None, 0) >= 50

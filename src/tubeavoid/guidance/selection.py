@@ -79,6 +79,10 @@ _NEWTON_STEPS = 1
 _BLOCK = 256
 """Candidates whose screens are computed together (vectorised)."""
 
+_PROBE_CHUNK = 16
+"""Samples of a turn probe counted together (0.8 s at the 0.05 s step): one
+vectorised loop, then an early exit if one of them is within r_s."""
+
 _RINT_SHIFT = 6755399441055744.0
 """1.5 * 2^52: ``(x + s) - s`` is ``rint(x)`` (round half to even) for
 0 <= x < 2^51, in two additions that the compiler vectorises (no fastmath)."""
@@ -419,8 +423,8 @@ rejection, the full screen (possibly tightened by a stopped exact check), exact.
 
 
 @njit(cache=True)
-def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, torder, thits, turn,
-           tobs, probe):  # fmt: skip
+def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, torder, thits, tq,
+           turn, tobs, probe):  # fmt: skip
     """Check candidate ``i``, which the screen passed with bound ``ub`` > 0 (the
     least screen value over every obstacle): (passes, obstacle to check first
     in the next exact check).
@@ -428,7 +432,8 @@ def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, tord
     The exact straight check, then (with a turn model, ``tobs`` not empty)
     its turning flight (:func:`_turn_one`). With ``probe`` the turn comes
     first, probed obstacle by obstacle in the order ``torder`` (decreasing
-    turn rejections so far, ``thits``, which it updates): most screen
+    turn rejections so far, ``thits``, which it updates) from the sample
+    ``tq[0]`` where the last probe rejected (updated): most screen
     survivors pass the straight check in full (every sample) but the turn
     rejects them. The verdict is the same in either order; only a rejection's
     bound may differ (an upper bound <= 0 either way). Its upper bound on the
@@ -438,7 +443,7 @@ def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, tord
     has_turn = tobs.shape[0] > 0
     if probe and has_turn:
         c, j = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), np.bool_(True),
-                         torder)  # fmt: skip
+                         torder, tq)  # fmt: skip
         bound[i] = min(ub, c)
         if c <= 0.0:
             _count_hit(j, thits, torder)
@@ -452,7 +457,7 @@ def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, tord
         return False, last
     if has_turn and not probe:
         c, _ = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), np.bool_(False),
-                         torder)  # fmt: skip
+                         torder, tq)  # fmt: skip
         bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
         return c > 0.0, last
     return True, last
@@ -473,7 +478,7 @@ def _count_hit(j, hits, order) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _turn_one(px, py, pz, turn, tobs, v_avg, stop, probe, order):
+def _turn_one(px, py, pz, turn, tobs, v_avg, stop, probe, order, qhint):
     """Least clearance (m) of the turning flight to candidate ``(px, py, pz)``
     and the obstacle it comes from: ``(clearance, obstacle)``.
 
@@ -487,9 +492,10 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop, probe, order):
     With ``stop`` it returns as soon as a rejection is found (then an upper
     bound, <= 0). The samples go in time order, every obstacle at each. With
     ``probe`` (and ``stop``) a probe goes first: the obstacles one by one in
-    the order ``order``, each counting its samples within r_s over every
-    sample in one vectorised loop without an early exit; the first obstacle
-    with such a sample rejects the flight, with the bound 0 (most rejections
+    the order ``order``, each counting its samples within r_s in vectorised
+    chunks of :data:`_PROBE_CHUNK` samples, the chunk from sample ``qhint[0]``
+    first (where the previous probe found its rejection; updated); the first
+    chunk with such a sample rejects the flight, with the bound 0 (most rejections
     of the walk come from the obstacle that rejected the previous candidates,
     and often by a shallow dip that only a few samples see). Without a
     rejection the value is the minimum over all samples and obstacles. (No division
@@ -507,16 +513,25 @@ def _turn_one(px, py, pz, turn, tobs, v_avg, stop, probe, order):
     n_obs = tobs.shape[0]
     best, arg = np.inf, -1
     if probe:
+        # The chunk where the previous probe found its rejection goes first.
+        qs = min(max(qhint[0], 1), n_k + 1)
         for a in range(n_obs):
             j = order[a]
             oc = _turn_row(tobs[j])
-            n_in = 0  # samples within r_s: an integer sum vectorises, a float min does not
-            for q in range(1, n_k + 1):
-                t = q * step
-                c = _turn_clear(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, oc)
-                n_in += (c <= 0.0) & (t <= horizon)
-            if n_in > 0:
-                return 0.0, j
+            for part in range(3):
+                q_lo, q_hi = ((qs, min(qs + _PROBE_CHUNK, n_k + 1)) if part == 0 else
+                              (1, qs) if part == 1 else (min(qs + _PROBE_CHUNK, n_k + 1), n_k + 1))
+                for q0 in range(q_lo, q_hi, _PROBE_CHUNK):
+                    # Samples within r_s, a chunk at a time: an integer sum
+                    # vectorises (a float min does not); a rejection ends the probe.
+                    n_in = 0
+                    for q in range(q0, min(q0 + _PROBE_CHUNK, q_hi)):
+                        t = q * step
+                        c = _turn_clear(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, oc)
+                        n_in += (c <= 0.0) & (t <= horizon)
+                    if n_in > 0:
+                        qhint[0] = q0
+                        return 0.0, j
         # No rejection: the exact least clearance, in time order below.
     for q in range(1, n_k + 1):
         t = q * step
@@ -568,10 +583,11 @@ def _turn_sample(t, rx, ry, rz, vx, vy, vz, ex, ey, ez, T, delay, tobs, j0, j1):
 def _turn_many(idx, X, Y, Z, turn, tobs, v_avg) -> np.ndarray:
     out = np.empty(idx.size)
     order = np.arange(tobs.shape[0])
+    qhint = np.ones(1, dtype=np.int64)
     for m in range(idx.size):
         i = idx[m]
         out[m] = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(False),
-                           np.bool_(False), order)[0]  # fmt: skip
+                           np.bool_(False), order, qhint)[0]  # fmt: skip
     return out
 
 
@@ -612,6 +628,7 @@ def _ranked_first_pass(
     last = np.int64(-1)  # not a literal: one compiled _visit
     thits = np.zeros(tobs.shape[0], dtype=np.int64)
     torder = np.arange(tobs.shape[0])
+    tq = np.ones(1, dtype=np.int64)
     for s0 in range(lo, hi, _BLOCK):
         b = min(hi, s0 + _BLOCK) - s0
         for m in range(b):
@@ -621,7 +638,7 @@ def _ranked_first_pass(
         for q in range(n_alive):
             m = alive[q]
             ok, last = _visit(idx[m], fl[5, q], X, Y, Z, r, obs, v_avg, step, source, bound,
-                              state, last, torder, thits, turn, tobs, probe)  # fmt: skip
+                              state, last, torder, thits, tq, turn, tobs, probe)  # fmt: skip
             if ok:
                 return s0 + m, idx[m]
     return -1, -1

@@ -350,23 +350,35 @@ def tube_safe_aiming_point(
     # The checked and flown points (after the look-ahead push) are the candidates.
     common["candidates"] = cand.T
     exit_fallback = sp.full_speed_escape
-    # The slack is given up in steps (full, half, none) before any fallback.
-    levels = (1.0, 0.5, 0.0) if np.any(slack > 0.0) else (0.0,)
-    fallback = None
-    for i, f in enumerate(levels):
-        last = i == len(levels) - 1
+
+    def walk(f: float, find_best: bool):
         radii = R + f * slack
         if sp.turn_check:
-            checker = TurnChecker(
+            chk = TurnChecker(
                 r0, cand, P0, V0, A, radii, speed, prm.detect_step, source,
                 r_now=r, v_now=v, P_now=P, V_now=V, accel=sp.turn_accel, delay=sp.turn_delay_s,
             )
         else:
-            checker = FlightChecker(r0, cand, P0, V0, A, radii, speed, prm.detect_step, source)
-        res = first_passing(keys, checker, find_best=last and not exit_fallback)
-        if res.passed:
-            fallback = None if i == 0 else ("half_slack" if f > 0.0 else "no_slack")
-            break
+            chk = FlightChecker(r0, cand, P0, V0, A, radii, speed, prm.detect_step, source)
+        return first_passing(keys, chk, find_best=find_best), chk
+
+    # The slack is given up in steps (full, half, none) before any fallback. A
+    # flight that fails with no slack fails with any (larger radii only lower
+    # every clearance, of the straight and of the turning check), so when the
+    # full slack fails, no slack is tried next: if it fails too, half the slack
+    # cannot pass and is not walked.
+    fallback = None
+    if np.any(slack > 0.0):
+        res, checker = walk(1.0, False)
+        if not res.passed:
+            res, checker = walk(0.0, not exit_fallback)
+            if res.passed:
+                fallback = "no_slack"
+                res_half, checker_half = walk(0.5, False)
+                if res_half.passed:
+                    res, checker, fallback = res_half, checker_half, "half_slack"
+    else:
+        res, checker = walk(0.0, not exit_fallback)
     common["candidate_verdict"] = CheckVerdict(checker)  # for logs only: the deciding level
     if not res.passed and exit_fallback:
         # No tube candidate is safe: leave at cruise along the best sampled exit
