@@ -5,8 +5,10 @@ percentile) wall time per call of ``tube_aiming_point`` with 1, 3 and 10
 threatening obstacles and of ``cone_aiming_point``, ``vo_aiming_point`` (the
 3-D velocity-obstacle sampler) and ``orca_aiming_point`` (ORCA-3D) on the
 same inputs, with their default parameters.
-Target: tube with 3 threatening obstacles at most 2 ms median (the sensor
-period is 50 ms and the simulator calls guidance at 20 Hz). The machine is
+Goals (issue 15): a decision with 3 threatening obstacles at most 1 ms and
+with 10 at most 3 ms (median wall time), for ``tube`` and ``tube-safe``; the
+sensor period is 50 ms and a flight computer is 3-5 times slower than this
+machine. They are printed with their verdicts at the end. The machine is
 shared: the table also gives the median process CPU time and the load
 average, since wall time grows with other processes' load.
 
@@ -93,6 +95,7 @@ def main() -> None:
     tube_p, cone_p, vo_p, orca_p = TubeParams(), ConeParams(), VOParams(), ORCAParams()
     rows = []
     safe_ratio = []
+    goals = []
     for n in (1, 3, 10):
         cases = [random_encounter(n, rng) for _ in range(40)]
         decisions = [tube_aiming_point(r, v, GOAL, obs, params=tube_p) for r, v, obs in cases]
@@ -113,6 +116,7 @@ def main() -> None:
         ls = _latencies(tube_safe_aiming_point, cases, tube_p, repeats=5)
         safe_ratio.append((n, np.median(ls[1]) / np.median(lt[1]), np.median(ls[0])))
         rows.append((n, n_cand, n_pruned, n_fallback, lt, lc, lv, lo, peers))
+        goals.append((n, np.median(lt[0]), np.median(ls[0])))
 
     print(f"{'obstacles':>9} {'candidates':>10} {'pruned':>7} {'fallbacks':>9} "
           f"{'tube median':>12} {'tube p90':>9} {'tube cpu':>9} "
@@ -142,6 +146,16 @@ def main() -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f" candidates and pruned are the tube's medians; n_phi = {tube_p.n_phi}; 1-minute "
           f"load average {load:.2f} on {os.cpu_count()} CPUs)")
+    print()
+    print("goals (issue 15, median wall time per decision):")
+    limits = {3: 1.0, 10: 3.0}
+    for n, tube_s, safe_s in goals:
+        if n in limits:
+            for law, sec in (("tube", tube_s), ("tube-safe", safe_s)):
+                ms = sec * 1e3
+                verdict = "met" if ms <= limits[n] else "NOT met"
+                print(f"  {n:>2d} threats, {law:<9} {ms:6.3f} ms  "
+                      f"(goal <= {limits[n]:g} ms: {verdict})")
 
 
 if __name__ == "__main__":
