@@ -78,11 +78,13 @@ always resolves the same way.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.guidance.prediction import (
     as_vector3,
@@ -90,12 +92,15 @@ from tubeavoid.guidance.prediction import (
     screen_threats,
 )
 from tubeavoid.guidance.selection import (
+    MAX_KEY,
     CheckVerdict,
     FlightChecker,
-    basis_components,
+    basis_of,
     escape_point,
     first_passing,
+    rank_key,
     ranking_keys,
+    scratch,
 )
 from tubeavoid.params import TubeParams
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate
@@ -144,6 +149,12 @@ class CircleSet:
     degenerate: np.ndarray
 
 
+@lru_cache(maxsize=1)
+def _default_tube() -> TubeParams:
+    """The default :class:`TubeParams` (eq. 16), built and validated once (frozen)."""
+    return TubeParams()
+
+
 def phi_grid(n_phi: int) -> np.ndarray:
     """Uniform grid of ``n_phi`` angles over [0, 2 pi), rad (eq. 10)."""
     return np.arange(n_phi) * (2.0 * np.pi / n_phi)
@@ -154,35 +165,129 @@ class _Circles:
 
     __slots__ = ("centres", "normals", "radii", "times", "owner", "slow", "d1", "d2")
 
-    def __init__(self, centres, normals, radii, times, owner, slow):
+    def __init__(self, centres, normals, radii, times, owner, slow, d1, d2):
         self.centres, self.normals, self.radii = centres, normals, radii
         self.times, self.owner, self.slow = times, owner, slow
-        d1, d2 = basis_components(normals)
-        self.d1, self.d2 = d1 * radii, d2 * radii  # scaled to r_s (eq. 10)
+        self.d1, self.d2 = d1, d2  # scaled to r_s (eq. 10)
 
     def points(self, n_phi: int) -> np.ndarray:
         """Eq. (10) for every circle, component-major (3, K, n_phi)."""
-        k = self.radii.shape[0]
-        rows = np.empty((3, k, 3))
-        rows[:, :, 0], rows[:, :, 1], rows[:, :, 2] = self.d1, self.d2, self.centres
-        # One matrix product writes every candidate once: far faster than broadcasting.
-        return (rows.reshape(-1, 3) @ _trig(n_phi)).reshape(3, k, n_phi)  # eq. (10)
+        return self.candidates(n_phi, np.zeros(3))[0].reshape(3, -1, n_phi)
 
-    def goal_distances(self, n_phi: int, goal: np.ndarray) -> np.ndarray:
-        """d_s of eq. (11) for every candidate, (K * n_phi,).
+    def candidates(
+        self,
+        n_phi: int,
+        goal: np.ndarray,
+        owner_ids: np.ndarray | None = None,
+        origin: np.ndarray | None = None,
+        reach: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eq. (10) for every circle and eq. (11) for every candidate, in one
+        compiled pass.
 
-        ``|c + cos d1 + sin d2 - g|^2 = |c - g|^2 + r^2 + 2 cos (c-g).d1 + 2 sin (c-g).d2``
-        (|d1| = |d2| = r, d1 . d2 = 0): one matrix product, no pass over the
-        three coordinates of every candidate.
+        Parameters
+        ----------
+        n_phi : int
+            Candidates per circle.
+        goal : ndarray, shape (3,)
+            Goal, NED, m.
+        owner_ids : ndarray of int, shape (m,), optional
+            Obstacle index reported for each circle owner (default: the owner).
+        origin : ndarray, shape (3,), optional
+            With ``reach`` > 0: candidates nearer than ``reach`` (m) to
+            ``origin`` (NED, m) are moved out to that distance along their
+            direction from it, after d_s (tube-safe's look-ahead).
+        reach : float
+            See ``origin``, m; 0 moves nothing.
+
+        Returns
+        -------
+        cand : ndarray, shape (3, K * n_phi)
+            Candidates, component-major, circle by circle, NED, m.
+        d_s : ndarray, shape (K * n_phi,)
+            Their goal distances (of the points before any move), m; a work
+            array of the selection (:func:`~tubeavoid.guidance.selection.scratch`),
+            valid until the next call.
+        source : ndarray of int, shape (K * n_phi,)
+            Obstacle of each candidate.
+        keys : ndarray of int64, shape (K * n_phi,)
+            :func:`~tubeavoid.guidance.selection.ranking_keys` of ``d_s`` with
+            the quantum :data:`D_S_QUANTUM_M` (written by the same pass); a
+            work array as ``d_s``.
         """
-        cg = self.centres - goal[:, None]
-        rows = np.empty((self.radii.shape[0], 3))
-        rows[:, 0] = 2.0 * (cg[0] * self.d1[0] + cg[1] * self.d1[1] + cg[2] * self.d1[2])
-        rows[:, 1] = 2.0 * (cg[0] * self.d2[0] + cg[1] * self.d2[1] + cg[2] * self.d2[2])
-        rows[:, 2] = cg[0] * cg[0] + cg[1] * cg[1] + cg[2] * cg[2] + self.radii * self.radii
-        d2 = rows @ _trig(n_phi)
-        np.maximum(d2, 0.0, out=d2)
-        return np.sqrt(d2, out=d2).reshape(-1)  # eq. (11)
+        k = self.radii.shape[0]
+        n = k * n_phi
+        cand = np.empty((3, n))
+        d_s = scratch("d_s", n)
+        source = np.empty(n, dtype=np.int64)
+        keys = scratch("keys", n, np.int64)
+        owner = self.owner if owner_ids is None else np.asarray(owner_ids)[self.owner]
+        trig = _trig(n_phi)
+        o = np.zeros(3) if origin is None else origin
+        top, ok = _candidate_pass(self.centres, self.d1, self.d2, trig[0], trig[1], goal,
+                                  owner.astype(np.int64), o, float(reach), D_S_QUANTUM_M, cand,
+                                  d_s, source, keys)  # fmt: skip
+        if not (ok and top * (n + 1) / MAX_KEY <= D_S_QUANTUM_M):
+            # Absurd distances: ranking_keys may coarsen the quantum (or fall back).
+            keys = ranking_keys(d_s, D_S_QUANTUM_M)
+        return cand, d_s, source, keys
+
+
+@njit(cache=True, error_model="numpy")
+def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quantum, cand, d_s,
+                    source, keys):  # fmt: skip
+    """``cand[:, k n + p] = centres[:, k] + cos[p] d1[:, k] + sin[p] d2[:, k]``
+    (eq. 10; ``d1``, ``d2`` scaled to r_s), ``d_s`` its distance to ``goal``
+    (eq. 11), ``keys`` its ranking key (:func:`rank_key` with ``quantum``) and
+    ``source`` the circle's ``owner``, every candidate written once; with
+    ``reach`` > 0 the candidate is then moved out to ``reach`` from ``origin``
+    (:func:`pushed_out`). The sums are in that order on every machine (a
+    matrix product's order and fused multiply-adds depend on the BLAS
+    kernel). Returns (an upper bound on the largest d_s, every key valid):
+    per circle ``|centre - goal| + r_s`` (inflated by 1e-12 for rounding), so
+    that the inner loop has no float max reduction and vectorises."""
+    n_phi = cos.size
+    n = keys.size
+    gx, gy, gz = goal[0], goal[1], goal[2]
+    push = reach > 0.0
+    top = 0.0
+    ok = True
+    for k in range(centres.shape[1]):
+        cx, cy, cz = centres[0, k], centres[1, k], centres[2, k]
+        ax, ay, az = d1[0, k], d1[1, k], d1[2, k]
+        bx, by, bz = d2[0, k], d2[1, k], d2[2, k]
+        own = owner[k]
+        o = k * n_phi
+        ux, uy, uz = cx - gx, cy - gy, cz - gz
+        reach_k = math.sqrt(ux * ux + uy * uy + uz * uz) + math.sqrt(ax * ax + ay * ay + az * az)
+        top = max(top, reach_k * (1.0 + 1e-12))
+        for p in range(n_phi):
+            c, s = cos[p], sin[p]
+            x = cx + (c * ax + s * bx)
+            y = cy + (c * ay + s * by)
+            z = cz + (c * az + s * bz)
+            ex, ey, ez = x - gx, y - gy, z - gz
+            ds = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (11)
+            d_s[o + p] = ds
+            key, valid = rank_key(ds, quantum, n, o + p)
+            keys[o + p] = key
+            ok &= valid
+            if push:
+                x, y, z = pushed_out(x, y, z, origin, reach)
+            cand[0, o + p], cand[1, o + p], cand[2, o + p] = x, y, z
+            source[o + p] = own
+    return top, ok
+
+
+@njit(cache=True, inline="always")
+def pushed_out(x: float, y: float, z: float, r0: np.ndarray, reach: float):
+    """Point ``(x, y, z)`` (NED, m) moved out to ``reach`` (m) from ``r0`` along its
+    own direction if it is nearer (tube-safe's look-ahead); else, or at ``r0``
+    itself, unchanged in value."""
+    d0, d1, d2 = x - r0[0], y - r0[1], z - r0[2]
+    lp = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    scale = max(1.0, reach / max(lp, 1e-9)) if lp > 1e-9 else 1.0
+    return r0[0] + d0 * scale, r0[1] + d1 * scale, r0[2] + d2 * scale
 
 
 @lru_cache(maxsize=8)
@@ -194,65 +299,119 @@ def _trig(n_phi: int) -> np.ndarray:
     return out
 
 
-def _unit_or_up(x: np.ndarray) -> np.ndarray:
-    """Unit columns of ``x`` (3, k); a zero column (UAV exactly at a predicted
-    centre, no line of sight) becomes up, -z in NED."""
-    norm = np.sqrt((x * x).sum(axis=0))
-    up = np.array([0.0, 0.0, -1.0])[:, None]
-    return np.where(norm > 1e-9, x / np.maximum(norm, 1e-300), up)
-
-
 def _circles(r, P, V, A, R, t1, params: TubeParams) -> _Circles:
     """Nominal and tube circles of m obstacles (P, V, A (m, 3); R, t1 (m,)).
 
     Ordered obstacle by obstacle: its nominal circle (eqs. 5-10), then its
-    tube circles by increasing time (Sec. III-B).
+    tube circles by increasing time (Sec. III-B). One compiled pass
+    (:func:`_circle_pass`).
     """
-    m = t1.shape[0]
     k_max = int(np.floor(params.tube_half_length / params.tube_step + 1e-9))
-    offsets = np.arange(-k_max, k_max + 1) * params.tube_step
-    # Column 0: the nominal circle at t1; columns 1..: the tube.
-    times = np.empty((m, offsets.size + 1))
-    times[:, 0] = t1
-    times[:, 1:] = t1[:, None] + offsets
-    valid = times >= -1e-9
-    np.maximum(times, 0.0, out=times)
-    half_tt = 0.5 * times * times
-    PT, VT, AT = P.T[:, :, None], V.T[:, :, None], A.T[:, :, None]
-    centres = PT + times * VT + half_tt * AT  # eq. (2), (3, m, L+1)
-    vel = VT + times * AT  # eq. (7)
-    speed = np.sqrt((vel * vel).sum(axis=0))
-    slow = speed < params.min_obstacle_speed
-    normals = vel / np.where(slow, 1.0, speed)
-    if slow.any():
-        normals[:, slow] = _unit_or_up(r[:, None] - centres[:, slow])
-    # Nominal circle: eqs. (5)-(9). A coincides with B': take eta = 0.
-    los = r[:, None] - centres[:, :, 0]
-    los_len = np.sqrt((los * los).sum(axis=0))
-    r_a = np.where(los_len > 1e-9, los / np.maximum(los_len, 1e-300), normals[:, :, 0])  # eq. (5)
-    cos_eta = np.clip((r_a * normals[:, :, 0]).sum(axis=0), -1.0, 1.0)  # eq. (6)
-    centres[:, :, 0] += (R * cos_eta) * normals[:, :, 0]  # eqs. (8)-(9)
-    # Momentarily static sphere in the tube: tangent-plane circle facing the UAV (eta = 0).
-    slow_tube = slow.copy()
-    slow_tube[:, 0] = False
-    if slow_tube.any():
-        rows = np.nonzero(slow_tube)[0]
-        centres[:, slow_tube] += R[rows] * normals[:, slow_tube]
-    # A tube that is slow throughout would only repeat the nominal circle: drop it.
-    static = np.all(slow[:, 1:] | ~valid[:, 1:], axis=1)
-    keep = valid
-    keep[static, 1:] = False
-    keep[:, 0] = True
-    flat = keep.ravel()
-    owner = np.repeat(np.arange(m), keep.sum(axis=1))
-    return _Circles(
-        centres.reshape(3, -1)[:, flat],
-        normals.reshape(3, -1)[:, flat],
-        R[owner],
-        times.ravel()[flat],
-        owner,
-        slow.ravel()[flat],
-    )
+    out = _circle_pass(
+        np.ascontiguousarray(r, dtype=np.float64), np.ascontiguousarray(P, dtype=np.float64),
+        np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
+        np.ascontiguousarray(R, dtype=np.float64), np.ascontiguousarray(t1, dtype=np.float64),
+        k_max, float(params.tube_step), float(params.min_obstacle_speed),
+    )  # fmt: skip
+    return _Circles(*out)
+
+
+@njit(cache=True)
+def _circle_pass(r, P, V, A, R, t1, k_max, t_p, min_speed):
+    """The circles of :func:`_circles`: (centres, normals, radii, times, owner,
+    slow, d1, d2), geometry component-major (3, K), d1 and d2 scaled to r_s.
+
+    Per obstacle, column 0 is the nominal circle at t1 (eqs. 5-9), columns
+    1..2 k_max + 1 the tube at ``t1 + k t_p``, k = -k_max..k_max, kept where
+    that time is >= 0 (-1e-9), clamped to 0; all but the nominal one are
+    dropped when the tube is slow throughout. The centre is eq. (2), the
+    normal the unit predicted velocity (eq. 7), or below ``min_speed`` the
+    unit line of sight from the centre to the UAV (up, -z, if there is none)
+    with the circle moved to the tangent plane facing the UAV (eta = 0). The
+    arithmetic is that of the numpy form it replaces, operation for operation."""
+    m = t1.shape[0]
+    L = 2 * k_max + 2
+    cen = np.empty((3, m * L))
+    nor = np.empty((3, m * L))
+    tim = np.empty(m * L)
+    slo = np.empty(m * L, dtype=np.bool_)
+    keep = np.empty(m * L, dtype=np.bool_)
+    for j in range(m):
+        px, py, pz = P[j, 0], P[j, 1], P[j, 2]
+        vx, vy, vz = V[j, 0], V[j, 1], V[j, 2]
+        ax, ay, az = A[j, 0], A[j, 1], A[j, 2]
+        static = True
+        for c in range(L):
+            t = t1[j] if c == 0 else t1[j] + (c - 1 - k_max) * t_p
+            ok = t >= -1e-9
+            t = max(t, 0.0)
+            h = 0.5 * t * t
+            x = px + t * vx + h * ax  # eq. (2)
+            y = py + t * vy + h * ay
+            z = pz + t * vz + h * az
+            ux, uy, uz = vx + t * ax, vy + t * ay, vz + t * az  # eq. (7)
+            speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+            slow = speed < min_speed
+            if slow:
+                # Line of sight from the predicted centre to the UAV (up if none).
+                lx, ly, lz = r[0] - x, r[1] - y, r[2] - z
+                norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+                if norm > 1e-9:
+                    d = max(norm, 1e-300)
+                    nx, ny, nz = lx / d, ly / d, lz / d
+                else:
+                    nx, ny, nz = 0.0, 0.0, -1.0
+            else:
+                nx, ny, nz = ux / speed, uy / speed, uz / speed
+            if c == 0:
+                # Nominal circle: eqs. (5)-(9). A coincides with B': take eta = 0.
+                lx, ly, lz = r[0] - x, r[1] - y, r[2] - z
+                ll = math.sqrt(lx * lx + ly * ly + lz * lz)
+                if ll > 1e-9:
+                    d = max(ll, 1e-300)
+                    rax, ray, raz = lx / d, ly / d, lz / d  # eq. (5)
+                else:
+                    rax, ray, raz = nx, ny, nz
+                ce = min(max(rax * nx + ray * ny + raz * nz, -1.0), 1.0)  # eq. (6)
+                off = R[j] * ce
+                x, y, z = x + off * nx, y + off * ny, z + off * nz  # eqs. (8)-(9)
+            elif slow:
+                # Momentarily static sphere in the tube: tangent-plane circle facing the UAV.
+                x, y, z = x + R[j] * nx, y + R[j] * ny, z + R[j] * nz
+            if c > 0 and not (slow or not ok):
+                static = False
+            q = j * L + c
+            cen[0, q], cen[1, q], cen[2, q] = x, y, z
+            nor[0, q], nor[1, q], nor[2, q] = nx, ny, nz
+            tim[q], slo[q], keep[q] = t, slow, ok or c == 0
+        if static:
+            # A tube that is slow throughout would only repeat the nominal circle.
+            for c in range(1, L):
+                keep[j * L + c] = False
+    k = 0
+    for q in range(m * L):
+        k += keep[q]
+    centres, normals = np.empty((3, k)), np.empty((3, k))
+    d1, d2 = np.empty((3, k)), np.empty((3, k))
+    radii, times = np.empty(k), np.empty(k)
+    owner = np.empty(k, dtype=np.int64)
+    slow_out = np.empty(k, dtype=np.bool_)
+    o = 0
+    for q in range(m * L):
+        if not keep[q]:
+            continue
+        j = q // L
+        x, y, z = nor[0, q], nor[1, q], nor[2, q]
+        for c in range(3):
+            centres[c, o], normals[c, o] = cen[c, q], nor[c, q]
+        radii[o], times[o], owner[o], slow_out[o] = R[j], tim[q], j, slo[q]
+        # The fixed basis of the circle's plane, scaled to r_s (eq. 10).
+        e0, e1, e2, f0, f1, f2 = basis_of(x, y, z)
+        rr = R[j]
+        d1[0, o], d1[1, o], d1[2, o] = e0 * rr, e1 * rr, e2 * rr
+        d2[0, o], d2[1, o], d2[2, o] = f0 * rr, f1 * rr, f2 * rr
+        o += 1
+    return centres, normals, radii, times, owner, slow_out, d1, d2
 
 
 def _circle_set(r, p, v, a, radius, t1, params, nominal_only: bool) -> CircleSet:
@@ -304,7 +463,7 @@ def nominal_circle(
         One circle (K = 1): centre C of eq. (9), radius r_s, normal
         ``unit(v_e(t1))`` of eq. (7).
     """
-    prm = TubeParams() if params is None else params
+    prm = _default_tube() if params is None else params
     return _circle_set(
         as_vector3(r, "r"), as_vector3(p, "p"), as_vector3(v, "v"), as_vector3(a, "a"),
         radius, t1, prm, nominal_only=True,
@@ -346,7 +505,7 @@ def tube_candidates(
     CircleSet
         The nominal circle first (row 0), then the tube circles in time order.
     """
-    prm = TubeParams() if params is None else params
+    prm = _default_tube() if params is None else params
     return _circle_set(
         as_vector3(r, "r"), as_vector3(p, "p"), as_vector3(v, "v"), as_vector3(a, "a"),
         radius, t1, prm, nominal_only=False,
@@ -390,7 +549,7 @@ def tube_aiming_point(
         Non-finite values, wrong shapes or non-positive radii, naming the
         offending argument.
     """
-    prm = TubeParams() if params is None else params
+    prm = _default_tube() if params is None else params
     screened = screen_threats(
         uav_position, uav_velocity, goal, obstacles, prm.detect_step, prm.detect_horizon
     )
@@ -399,8 +558,7 @@ def tube_aiming_point(
     r, v, g, P, V, A, R, t1_all, threat = screened
 
     circles = _circles(r, P[threat], V[threat], A[threat], R[threat], t1_all[threat], prm)
-    cand = circles.points(prm.n_phi).reshape(3, -1)  # (3, N)
-    source = np.repeat(threat[circles.owner], prm.n_phi)
+    cand, d_s, source, keys = circles.candidates(prm.n_phi, g, threat)  # eqs. (10), (11)
     common = dict(
         avoid=True,
         threat_indices=tuple(int(j) for j in threat),
@@ -414,8 +572,6 @@ def tube_aiming_point(
         aim = escape_point(r, P, V, R, prm.escape_margin)
         return GuidanceDecision(aiming_point=aim, fallback="escape", **common)
 
-    d_s = circles.goal_distances(prm.n_phi, g)  # eq. (11)
-    keys = ranking_keys(d_s, D_S_QUANTUM_M)
     checker = FlightChecker(r, cand, P, V, A, R, prm.speed_mps, prm.detect_step, source)
     res = first_passing(keys, checker)
     common["candidate_verdict"] = CheckVerdict(checker)  # for logs only
