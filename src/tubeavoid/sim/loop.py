@@ -136,10 +136,11 @@ def simulate(
         seed = int(np.random.SeedSequence().entropy % (2**63))
     rng = np.random.default_rng(seed)
 
-    # Per-tick logs as lists of float rows (cheaper than array row writes).
-    state_rows: list[list[float]] = []
+    # Per-tick logs: state and attitude-command rows one block of ticks at a
+    # time (arrays), setpoints as a list of float tuples.
+    state_blocks: list[np.ndarray] = []
+    att_blocks: list[np.ndarray] = []
     desired_rows: list[tuple[float, float, float]] = []
-    att_rows: list[tuple[float, float, float]] = []
     scans_t, scan_pts, scan_n, scan_lost = [], [], [], []
     step_t, step_case, step_ncl = [], [], []
     tr_rows: list[tuple] = []
@@ -148,16 +149,23 @@ def simulate(
     cand_rows: list[tuple] = []  # per decision: (rows, points, kept)
     pending: deque[tuple[int, int, Scan]] = deque()  # (delivery tick, scan tick, scan)
 
-    xl = hexa.hover_state(np.asarray(scenario.uav_position, float)).tolist()
+    xa = hexa.hover_state(np.asarray(scenario.uav_position, float))
+    state_blocks.append(xa[None, :])
     desired = (gx, gy, gz)
-    att_cmd = (0.0, 0.0, 0.0)
+    att_last = np.zeros((1, 3))  # the attitude command of the previous tick
+    nan_min = n_obs > _FEW_OBSTACLES
     outcome, t_collision, t_goal = "timeout", None, None
     second = int(round(1.0 / dt))
     k = 0
-    for k in range(n_ticks + 1):
+    # Every pass is one sensor tick k (a multiple of ``every``) and the ticks
+    # up to the next one: the setpoint changes only at sensor ticks, so the
+    # vehicle flies the block in one compiled call, which also makes the
+    # sphere and goal tests of the ticks in between (in the same arithmetic
+    # as below, stopping at the first event); the static world is tested per
+    # tick here. Each tick k is tested in the order: spheres, statics, goal.
+    while True:
         t = k * dt
-        px, py, pz = xl[0], xl[1], xl[2]
-        state_rows.append(xl)
+        px, py, pz = float(xa[0]), float(xa[1]), float(xa[2])
         if moving_statics:
             statics_t = statics_at(statics, t)
 
@@ -177,7 +185,7 @@ def simulate(
             if sep_min < body_r:
                 outcome, t_collision = "collision", t
                 desired_rows.append(desired)
-                att_rows.append(att_cmd)
+                att_blocks.append(att_last)
                 if statics is not None:
                     static_rows.append(static_separation((px, py, pz), statics_t))
                 break
@@ -188,82 +196,119 @@ def simulate(
             if sep_static < body_r:
                 outcome, t_collision = "collision", t
                 desired_rows.append(desired)
-                att_rows.append(att_cmd)
+                att_blocks.append(att_last)
                 break
         ex, ey, ez = gx - px, gy - py, gz - pz
         if math.sqrt(ex * ex + ey * ey + ez * ez) <= goal_tol:
             outcome, t_goal = "goal_reached", t
             desired_rows.append(desired)
-            att_rows.append(att_cmd)
+            att_blocks.append(att_last)
             break
 
-        if k % every == 0:
-            pos = np.array(xl[0:3])
-            vel = np.array(xl[3:6])
-            scan_rng = rng if noisy else None
-            scan = lidar_scan(
-                pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng, statics=statics_t
-            )
-            counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
-            lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob
-            scans_t.append(t)
-            scan_pts.append(counts)
-            scan_n.append(len(scan.points))
-            scan_lost.append(lost)
-            if not lost:
-                if faults.clutter_points > 0:
-                    extra = _clutter(pos, faults.clutter_points, sens.range_m, rng)
-                    scan = Scan(
-                        scan.time_s,
-                        scan.origin,
-                        np.vstack([scan.points, extra]),
-                        np.concatenate([scan.hit_index, -np.ones(len(extra), dtype=int)]),
-                    )
-                if perception:
-                    pending.append((k + latency_ticks, k, scan))
-
-            if perception:
-                # A constant latency delivers at most one scan per scan period,
-                # in order; the decision is made on the tracks it leaves.
-                k_scan, delivered = k, None
-                if pending and pending[0][0] <= k:
-                    _, k_scan, delivered = pending.popleft()
-                out = avoider.step(
-                    t,
-                    None if delivered is None else delivered.points,
-                    pos,
-                    vel,
-                    goal,
-                    None if delivered is None else delivered.origin,
-                    scan_time_s=None if delivered is None else delivered.time_s,
+        # The sensor tick: scan, and the onboard pipeline's new setpoint.
+        pos = xa[0:3].copy()
+        vel = xa[3:6].copy()
+        scan_rng = rng if noisy else None
+        scan = lidar_scan(
+            pos, truth.centers(k), radii, sens, time_s=t, rng=scan_rng, statics=statics_t
+        )
+        counts = np.bincount(scan.hit_index[scan.hit_index >= 0], minlength=n_obs)[:n_obs]
+        lost = faults.scan_dropout_prob > 0 and rng.random() < faults.scan_dropout_prob
+        scans_t.append(t)
+        scan_pts.append(counts)
+        scan_n.append(len(scan.points))
+        scan_lost.append(lost)
+        if not lost:
+            if faults.clutter_points > 0:
+                extra = _clutter(pos, faults.clutter_points, sens.range_m, rng)
+                scan = Scan(
+                    scan.time_s,
+                    scan.origin,
+                    np.vstack([scan.points, extra]),
+                    np.concatenate([scan.hit_index, -np.ones(len(extra), dtype=int)]),
                 )
-                if out.observed:
-                    _log_tracks(
-                        out.tracks, truth.centers(k_scan), n_obs, (step_t, step_case, step_ncl),
-                        tr_rows,
-                    )
-                setpoint = out.setpoint
-                if guided:
-                    gi = len(dec_rows)
-                    for e, tid in zip(out.estimates, out.track_ids, strict=True):
-                        est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
-                    dec_rows.append(_decision_row(t, pos, vel, out.decision, out.track_ids))
-                    cand_rows.append(_candidate_log(out.decision, cand_cap))
+            if perception:
+                pending.append((k + latency_ticks, k, scan))
+
+        if perception:
+            # A constant latency delivers at most one scan per scan period,
+            # in order; the decision is made on the tracks it leaves.
+            k_scan, delivered = k, None
+            if pending and pending[0][0] <= k:
+                _, k_scan, delivered = pending.popleft()
+            out = avoider.step(
+                t,
+                None if delivered is None else delivered.points,
+                pos,
+                vel,
+                goal,
+                None if delivered is None else delivered.origin,
+                scan_time_s=None if delivered is None else delivered.time_s,
+            )
+            if out.observed:
+                _log_tracks(
+                    out.tracks, truth.centers(k_scan), n_obs, (step_t, step_case, step_ncl),
+                    tr_rows,
+                )
+            setpoint = out.setpoint
+            if guided:
+                gi = len(dec_rows)
+                for e, tid in zip(out.estimates, out.track_ids, strict=True):
+                    est_rows.append((gi, tid, e.position, e.velocity, e.acceleration, e.radius))
+                dec_rows.append(_decision_row(t, pos, vel, out.decision, out.track_ids))
+                cand_rows.append(_candidate_log(out.decision, cand_cap))
+        else:
+            setpoint = goal
+        if not np.isfinite(setpoint).all():
+            raise ValueError(f"guidance gave a non-finite setpoint {setpoint}")
+        desired = tuple(setpoint.tolist())
+
+        # Ticks k .. kb - 1 toward this setpoint; states of ticks k + 1 .. kb.
+        kb = min(k + every, n_ticks + 1)
+        nb = kb - k
+        states, att, stop, event = hexa._advance_block(
+            xa, desired, dt, nb, truth.span(k + 1, kb), radii, body_r, goal, goal_tol, nan_min
+        )
+        end = stop if event else None  # the block's terminal tick (offset from k)
+        if statics is not None:
+            for i in range(1, (stop if event else nb - 1) + 1):
+                row = states[i - 1]
+                if moving_statics:
+                    statics_t = statics_at(statics, (k + i) * dt)
+                sep_static = static_separation(
+                    (float(row[0]), float(row[1]), float(row[2])), statics_t
+                )
+                static_rows.append(sep_static)
+                if i == stop and event == 1:
+                    break  # a sphere collision, tested first
+                if sep_static < body_r:
+                    end, event = i, 1
+                    break
+        if end is not None:
+            if event == 1:
+                outcome, t_collision = "collision", (k + end) * dt
             else:
-                setpoint = goal
-            if not np.isfinite(setpoint).all():
-                raise ValueError(f"guidance gave a non-finite setpoint {setpoint}")
-            desired = tuple(setpoint.tolist())
+                outcome, t_goal = "goal_reached", (k + end) * dt
+            state_blocks.append(states[:end])
+            att_blocks.append(att[:end])
+            att_blocks.append(att[end - 1 : end])
+            desired_rows.extend([desired] * (end + 1))
+            _progress(progress, k, k + end, second, dt)
+            k += end
+            break
+        state_blocks.append(states)
+        att_blocks.append(att)
+        desired_rows.extend([desired] * nb)
+        _progress(progress, k, kb, second, dt)
+        if kb > n_ticks:
+            k = n_ticks
+            break
+        xa = states[nb - 1]
+        att_last = att[nb - 1 : nb]
+        k = kb
 
-        tick = hexa.advance(xl, desired, dt)
-        att_cmd = tick.attitude_cmd
-        desired_rows.append(desired)
-        att_rows.append(att_cmd)
-        xl = tick.state
-        if progress is not None and k % second == 0 and k > 0:
-            progress(t)
-
-    state_log = np.array(state_rows, dtype=float)
+    n = k + 1
+    state_log = np.concatenate(state_blocks, axis=0)[:n]
     centers_log = truth.log(k + 1)
     sep_log = np.empty(centers_log.shape[:2])
     for lo in range(0, centers_log.shape[0], _TRUTH_BLOCK_TICKS):
@@ -271,7 +316,6 @@ def simulate(
         # Same arithmetic as a per-tick norm: ((dx^2 + dy^2) + dz^2) along the last axis.
         d = centers_log[lo:hi] - state_log[lo:hi, None, 0:3]
         sep_log[lo:hi] = np.linalg.norm(d, axis=2) - radii
-    n = k + 1
     wall = time.perf_counter() - wall0
     return RunResult(
         scenario=scenario.name,
@@ -289,7 +333,7 @@ def simulate(
         t=np.arange(n) * dt,
         state=state_log,
         desired=np.array(desired_rows, dtype=float).reshape(n, 3),
-        attitude_cmd=np.array(att_rows, dtype=float).reshape(n, 3),
+        attitude_cmd=np.concatenate(att_blocks, axis=0).reshape(n, 3),
         obstacle_centers=centers_log,
         separation=sep_log,
         scan_t=np.array(scans_t, dtype=float),
@@ -321,6 +365,17 @@ _TRUTH_BLOCK_TICKS = 1000
 """Ticks of obstacle truth computed at once (5 s at 200 Hz)."""
 
 
+def _progress(
+    progress: Callable[[float], None] | None, lo: int, hi: int, second: int, dt: float
+) -> None:
+    """Call ``progress`` with the time of each whole second among ticks lo .. hi-1."""
+    if progress is None:
+        return
+    for k in range(max(lo, 1), hi):
+        if k % second == 0:
+            progress(k * dt)
+
+
 class _Truth:
     """Obstacle centres per tick, computed one block of ticks at a time."""
 
@@ -350,6 +405,18 @@ class _Truth:
         """Centres at tick ``k`` as lists of floats (few obstacles only)."""
         b = self._block(k // _TRUTH_BLOCK_TICKS)
         return self._rows[b][k - b * _TRUTH_BLOCK_TICKS]
+
+    def span(self, lo: int, hi: int) -> np.ndarray:
+        """Centres of ticks lo .. hi-1, (hi - lo, M, 3), C-contiguous, NED, m."""
+        if hi <= lo:
+            return np.zeros((0, len(self._obstacles), 3))
+        b0 = self._block(lo // _TRUTH_BLOCK_TICKS)
+        b1 = self._block((hi - 1) // _TRUTH_BLOCK_TICKS)
+        if b0 == b1:
+            o = b0 * _TRUTH_BLOCK_TICKS
+            return self._blocks[b0][lo - o : hi - o]
+        mid = (b0 + 1) * _TRUTH_BLOCK_TICKS
+        return np.concatenate([self.span(lo, mid), self.span(mid, hi)])
 
     def log(self, n: int) -> np.ndarray:
         """Centres of ticks 0 .. n-1, (n, M, 3); the blocks are released."""

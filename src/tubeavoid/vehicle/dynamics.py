@@ -21,10 +21,13 @@ thrust ``k_T w^2`` along body -z and a reaction torque ``k_Q w^2`` about body z
 opposite to its spin. Rotor gyroscopic and blade-flapping effects are left out:
 they are small against the moments the attitude loop commands at these rates.
 
-The inner functions work on Python floats rather than small numpy arrays:
-an array operation on three elements costs about a microsecond, a float
-operation tens of nanoseconds, and the simulator integrates 200 steps per
-simulated second.
+The derivative and the RK4 step are numba kernels (``cache=True``, no
+fastmath) on float64 arrays, the constants of a :class:`VehicleParams` in one
+float64 array: the simulator integrates 200 steps per simulated second, and
+an interpreted step costs about 20 us. The kernels keep the operation order
+of the float code they replaced, so the results are the same bit for bit.
+:func:`hexacopter_derivative` and :func:`rk4_step` are their only entry
+points besides the controller's tick (:mod:`tubeavoid.vehicle.model`).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import functools
 import math
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.params import GRAVITY_MPS2, VehicleParams
 
@@ -145,7 +149,11 @@ def hover_rotor_speed(params: VehicleParams) -> float:
 
 
 class _Consts:
-    """Per-VehicleParams constants for the float kernels."""
+    """Per-VehicleParams constants of the compiled kernels.
+
+    ``arr`` is the one float64 array the kernels read (layout in the ``_V_*``
+    indices below); the attributes are the same values for Python callers.
+    """
 
     __slots__ = (
         "params",
@@ -167,8 +175,7 @@ class _Consts:
         "wmin",
         "wmax",
         "pinv",
-        "pinv_moments",
-        "flat",
+        "arr",
     )
 
     def __init__(self, p: VehicleParams) -> None:
@@ -192,99 +199,131 @@ class _Consts:
         self.wmin = p.rotor_speed_min_radps
         self.wmax = p.rotor_speed_max_radps
         self.pinv = tuple(tuple(r) for r in np.linalg.pinv(a).tolist())
-        # The moment columns of the inverse, row by row (rotor 0 first).
-        self.pinv_moments = tuple(v for row in self.pinv for v in row[1:4])
-        # Everything the float kernel needs, in the order it unpacks them.
-        self.flat = (
+        arr = np.empty(_V_LEN)
+        arr[:_V_MX] = (
             self.kt, self.inv_m, self.cd_m, self.ixx, self.iyy, self.izz,
             self.inv_ixx, self.inv_iyy, self.inv_izz, self.cw, self.inv_tau,
-            *self.mx, *self.my, *self.mz,
         )  # fmt: skip
+        arr[_V_MX : _V_MX + 6] = self.mx
+        arr[_V_MY : _V_MY + 6] = self.my
+        arr[_V_MZ : _V_MZ + 6] = self.mz
+        arr[_V_M], arr[_V_WMIN], arr[_V_WMAX] = self.m, self.wmin, self.wmax
+        arr[_V_PINV:] = [v for row in self.pinv for v in row]
+        arr.flags.writeable = False
+        self.arr = arr
+
+
+# Layout of _Consts.arr: kt, 1/m, c_d/m, Ixx, Iyy, Izz, 1/Ixx, 1/Iyy, 1/Izz,
+# c_w, 1/tau at 0..10; the moment rows of the allocation matrix (Mx, My, Mz
+# per squared rotor speed); mass, rotor-speed limits; the pseudo-inverse
+# (6, 4) row by row (rotor 0 first).
+_V_MX, _V_MY, _V_MZ = 11, 17, 23
+_V_M, _V_WMIN, _V_WMAX = 29, 30, 31
+_V_PINV = 32
+_V_LEN = _V_PINV + 24
 
 
 @functools.lru_cache(maxsize=64)
 def _consts(p: VehicleParams) -> _Consts:
-    """The float kernels' constants of ``p``, built once per distinct parameter value."""
+    """The kernels' constants of ``p``, built once per distinct parameter value."""
     return _Consts(p)
 
 
-def _deriv(x: list[float], u: list[float], c: _Consts) -> list[float]:
-    """State derivative on floats; ``u`` already clipped to the rotor limits."""
-    return list(_stage_deriv(x, None, 0.0, u, c.flat))
-
-
+@njit(cache=True)
 def _stage_deriv(
-    x: list[float],
-    k: tuple[float, ...] | None,
-    h: float,
-    u: list[float],
-    flat: tuple[float, ...],
-) -> tuple[float, ...]:
-    """Derivative at the RK stage state ``x + h k`` (at ``x`` when k is None).
+    x: np.ndarray, k: np.ndarray, h: float, use_k: bool, u: np.ndarray, c: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Derivative at the RK stage state ``x + h k`` (at ``x`` unless ``use_k``)
+    into ``out`` (19,); ``u`` already clipped to the rotor limits.
 
-    The float kernel: the stage state is formed in locals (no list per stage)
-    and the constants come in one flat tuple. The derivative does not depend
-    on position, so position is not formed.
+    The stage state is formed in locals, in the operation order of the float
+    kernel it replaced (bit for bit); the derivative does not depend on
+    position, so position is not formed.
     """
-    (_, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r, w0, w1, w2, w3, w4, w5) = x
-    if k is not None:
-        (_, _, _, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13, e14, e15, e16, e17, e18) = k
-        vx, vy, vz = vx + h * e3, vy + h * e4, vz + h * e5
-        qw, qx, qy, qz = qw + h * e6, qx + h * e7, qy + h * e8, qz + h * e9
-        p, q, r = p + h * e10, q + h * e11, r + h * e12
-        w0, w1, w2 = w0 + h * e13, w1 + h * e14, w2 + h * e15
-        w3, w4, w5 = w3 + h * e16, w4 + h * e17, w5 + h * e18
-    (kt, inv_m, cd, ixx, iyy, izz, inv_ixx, inv_iyy, inv_izz, cw, it,
-     a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5, d0, d1, d2, d3, d4, d5) = flat  # fmt: skip
-    u0, u1, u2, u3, u4, u5 = u
+    vx, vy, vz = x[3], x[4], x[5]
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    p, q, r = x[10], x[11], x[12]
+    w0, w1, w2, w3, w4, w5 = x[13], x[14], x[15], x[16], x[17], x[18]
+    if use_k:
+        vx, vy, vz = vx + h * k[3], vy + h * k[4], vz + h * k[5]
+        qw, qx, qy, qz = qw + h * k[6], qx + h * k[7], qy + h * k[8], qz + h * k[9]
+        p, q, r = p + h * k[10], q + h * k[11], r + h * k[12]
+        w0, w1, w2 = w0 + h * k[13], w1 + h * k[14], w2 + h * k[15]
+        w3, w4, w5 = w3 + h * k[16], w4 + h * k[17], w5 + h * k[18]
+    kt, inv_m, cd = c[0], c[1], c[2]
+    ixx, iyy, izz, inv_ixx, inv_iyy, inv_izz = c[3], c[4], c[5], c[6], c[7], c[8]
+    cw, it = c[9], c[10]
     s0, s1, s2, s3, s4, s5 = w0 * w0, w1 * w1, w2 * w2, w3 * w3, w4 * w4, w5 * w5
     thrust = kt * (s0 + s1 + s2 + s3 + s4 + s5)
-    mx = a0 * s0 + a1 * s1 + a2 * s2 + a3 * s3 + a4 * s4 + a5 * s5
-    my = b0 * s0 + b1 * s1 + b2 * s2 + b3 * s3 + b4 * s4 + b5 * s5
-    mz = d0 * s0 + d1 * s1 + d2 * s2 + d3 * s3 + d4 * s4 + d5 * s5
+    a, b, d = _V_MX, _V_MY, _V_MZ
+    mx = c[a] * s0 + c[a + 1] * s1 + c[a + 2] * s2 + c[a + 3] * s3 + c[a + 4] * s4 + c[a + 5] * s5
+    my = c[b] * s0 + c[b + 1] * s1 + c[b + 2] * s2 + c[b + 3] * s3 + c[b + 4] * s4 + c[b + 5] * s5
+    mz = c[d] * s0 + c[d + 1] * s1 + c[d + 2] * s2 + c[d + 3] * s3 + c[d + 4] * s4 + c[d + 5] * s5
     # Thrust along body -z: world force is -T times the third column of R(q).
     tm = thrust * inv_m
-    return (
-        vx, vy, vz,
-        -tm * 2.0 * (qx * qz + qw * qy) - cd * vx,
-        -tm * 2.0 * (qy * qz - qw * qx) - cd * vy,
-        GRAVITY_MPS2 - tm * (1.0 - 2.0 * (qx * qx + qy * qy)) - cd * vz,
-        # q_dot = q (x) (0, omega) / 2, body rates.
-        -0.5 * (qx * p + qy * q + qz * r),
-        0.5 * (qw * p + qy * r - qz * q),
-        0.5 * (qw * q + qz * p - qx * r),
-        0.5 * (qw * r + qx * q - qy * p),
-        # Euler's equations with principal inertia: J w_dot = M - w x J w - c w.
-        (mx - (izz - iyy) * q * r - cw * p) * inv_ixx,
-        (my - (ixx - izz) * r * p - cw * q) * inv_iyy,
-        (mz - (iyy - ixx) * p * q - cw * r) * inv_izz,
-        (u0 - w0) * it, (u1 - w1) * it, (u2 - w2) * it,
-        (u3 - w3) * it, (u4 - w4) * it, (u5 - w5) * it,
-    )  # fmt: skip
+    out[0], out[1], out[2] = vx, vy, vz
+    out[3] = -tm * 2.0 * (qx * qz + qw * qy) - cd * vx
+    out[4] = -tm * 2.0 * (qy * qz - qw * qx) - cd * vy
+    out[5] = GRAVITY_MPS2 - tm * (1.0 - 2.0 * (qx * qx + qy * qy)) - cd * vz
+    # q_dot = q (x) (0, omega) / 2, body rates.
+    out[6] = -0.5 * (qx * p + qy * q + qz * r)
+    out[7] = 0.5 * (qw * p + qy * r - qz * q)
+    out[8] = 0.5 * (qw * q + qz * p - qx * r)
+    out[9] = 0.5 * (qw * r + qx * q - qy * p)
+    # Euler's equations with principal inertia: J w_dot = M - w x J w - c w.
+    out[10] = (mx - (izz - iyy) * q * r - cw * p) * inv_ixx
+    out[11] = (my - (ixx - izz) * r * p - cw * q) * inv_iyy
+    out[12] = (mz - (iyy - ixx) * p * q - cw * r) * inv_izz
+    out[13], out[14], out[15] = (u[0] - w0) * it, (u[1] - w1) * it, (u[2] - w2) * it
+    out[16], out[17], out[18] = (u[3] - w3) * it, (u[4] - w4) * it, (u[5] - w5) * it
 
 
-def _clip_u(u: list[float], c: _Consts) -> list[float]:
-    lo, hi = c.wmin, c.wmax
-    return [lo if v < lo else hi if v > hi else v for v in u]
+@njit(cache=True)
+def _clip_u(u: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Rotor command clipped to the rotor-speed limits, rad/s (NaN passes)."""
+    lo, hi = c[_V_WMIN], c[_V_WMAX]
+    out = np.empty(6)
+    for i in range(6):
+        v = u[i]
+        out[i] = lo if v < lo else hi if v > hi else v
+    return out
 
 
-def _rk4(x: list[float], u: list[float], dt: float, c: _Consts) -> list[float]:
-    """One RK4 step on floats with the rotor command held over the step."""
+@njit(cache=True)
+def _rk4_into(
+    x: np.ndarray, u: np.ndarray, dt: float, c: np.ndarray, out: np.ndarray
+) -> None:
+    """One RK4 step into ``out`` (19,), the clipped rotor command ``u`` held
+    over the step; quaternion renormalised."""
     h2 = 0.5 * dt
-    flat = c.flat
-    k1 = _stage_deriv(x, None, 0.0, u, flat)
-    k2 = _stage_deriv(x, k1, h2, u, flat)
-    k3 = _stage_deriv(x, k2, h2, u, flat)
-    k4 = _stage_deriv(x, k3, dt, u, flat)
+    ks = np.empty((4, N_STATE))
+    _stage_deriv(x, x, 0.0, False, u, c, ks[0])
+    _stage_deriv(x, ks[0], h2, True, u, c, ks[1])
+    _stage_deriv(x, ks[1], h2, True, u, c, ks[2])
+    _stage_deriv(x, ks[2], dt, True, u, c, ks[3])
     h6 = dt / 6.0
-    xn = [
-        a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-        for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)
-    ]
-    qw, qx, qy, qz = xn[6:10]
+    for i in range(N_STATE):
+        out[i] = x[i] + h6 * (ks[0, i] + 2.0 * (ks[1, i] + ks[2, i]) + ks[3, i])
+    qw, qx, qy, qz = out[6], out[7], out[8], out[9]
     inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    xn[6:10] = [qw * inv, qx * inv, qy * inv, qz * inv]
-    return xn
+    out[6], out[7], out[8], out[9] = qw * inv, qx * inv, qy * inv, qz * inv
+
+
+@njit(cache=True)
+def _derivative_kernel(x: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """dx/dt of :func:`hexacopter_derivative` (``u`` clipped here)."""
+    out = np.empty(N_STATE)
+    _stage_deriv(x, x, 0.0, False, _clip_u(u, c), c, out)
+    return out
+
+
+@njit(cache=True)
+def _rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, c: np.ndarray) -> np.ndarray:
+    """The state of :func:`rk4_step` (``u`` clipped here)."""
+    out = np.empty(N_STATE)
+    _rk4_into(x, _clip_u(u, c), dt, c, out)
+    return out
 
 
 def hexacopter_derivative(
@@ -308,12 +347,11 @@ def hexacopter_derivative(
     ndarray, shape (19,)
         dx/dt in the units of ``x`` per second.
     """
-    x = np.asarray(x, dtype=float)
-    u = np.asarray(u, dtype=float)
-    if x.shape != (N_STATE,) or u.shape != (N_ROTORS,):
-        raise ValueError(f"expected x (19,) and u (6,), got {x.shape} and {u.shape}")
-    c = _consts(params)
-    return np.array(_deriv(x.tolist(), _clip_u(u.tolist(), c), c))
+    xa = np.ascontiguousarray(x, dtype=np.float64)
+    ua = np.ascontiguousarray(u, dtype=np.float64)
+    if xa.shape != (N_STATE,) or ua.shape != (N_ROTORS,):
+        raise ValueError(f"expected x (19,) and u (6,), got {xa.shape} and {ua.shape}")
+    return _derivative_kernel(xa, ua, _consts(params).arr)
 
 
 def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, params: VehicleParams) -> np.ndarray:
@@ -336,12 +374,11 @@ def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, params: VehicleParams) -> 
     ndarray, shape (19,)
         State at ``t + dt``, quaternion renormalised to unit length.
     """
-    c = _consts(params)
-    xl = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
-    ul = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
-    if len(xl) != N_STATE or len(ul) != N_ROTORS:
-        raise ValueError(f"expected x (19,) and u (6,), got {len(xl)} and {len(ul)}")
-    return np.array(_rk4(xl, _clip_u(ul, c), float(dt), c))
+    xa = np.ascontiguousarray(x, dtype=np.float64)
+    ua = np.ascontiguousarray(u, dtype=np.float64)
+    if xa.shape != (N_STATE,) or ua.shape != (N_ROTORS,):
+        raise ValueError(f"expected x (19,) and u (6,), got {xa.shape} and {ua.shape}")
+    return _rk4_kernel(xa, ua, float(dt), _consts(params).arr)
 
 
 def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -364,11 +401,13 @@ def _quat_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, floa
     return _quat_from_roll_pitch(roll, pitch, math.cos(0.5 * yaw), math.sin(0.5 * yaw))
 
 
+@njit(cache=True)
 def _quat_from_roll_pitch(
     roll: float, pitch: float, cy: float, sy: float
 ) -> tuple[float, float, float, float]:
     """Z-Y-X quaternion with the yaw's half-angle cosine and sine given (the
-    controller holds yaw, so it computes them once)."""
+    controller holds yaw, so it computes them once); compiled, the controller
+    kernel calls it."""
     cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
     cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
     return (

@@ -14,17 +14,29 @@ with the rotor command held) on a list of 19 floats, bit for bit the public
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.params import ControllerParams, VehicleParams
-from tubeavoid.vehicle.control import ControlCommand, _control, _ctrl_consts, position_control
+from tubeavoid.vehicle.control import (
+    _K_YAW,
+    _O_LEN,
+    _O_PITCH,
+    _O_ROLL,
+    ControlCommand,
+    _control,
+    _ctrl_consts,
+    position_control,
+)
 from tubeavoid.vehicle.dynamics import (
+    N_STATE,
     _clip_u,
     _consts,
-    _rk4,
+    _rk4_into,
     hexacopter_derivative,
     hover_state,
     rk4_step,
@@ -96,17 +108,120 @@ class Hexacopter:
     ) -> VehicleTick:
         """One control tick: controller, then an RK4 step of ``dt_s`` s.
 
-        The simulation loop's fast path: ``state`` is a list of 19 floats
-        (NED, SI) and ``desired_position`` three finite floats (NED, m),
-        neither validated. Equal, bit for bit, to ``rk4_step(x,
-        control(x, desired).rotor_speed_cmd, dt_s)``.
+        ``state`` holds 19 floats (NED, SI) and ``desired_position`` three
+        finite floats (NED, m), neither validated. Equal, bit for bit, to
+        ``rk4_step(x, control(x, desired).rotor_speed_cmd, dt_s)``: the same
+        compiled controller and RK4 kernels in one call.
 
         Returns
         -------
         VehicleTick
             The new state (list of floats) and the step's attitude command.
         """
-        c, k = self._c, self._k
         xd, yd, zd = desired_position
-        w, _, roll_c, pitch_c, *_ = _control(state, xd, yd, zd, c, k)
-        return VehicleTick(_rk4(state, _clip_u(w, c), dt_s, c), (roll_c, pitch_c, k.yaw))
+        out = np.empty(N_STATE)
+        roll_c, pitch_c = _tick(
+            np.ascontiguousarray(state, dtype=np.float64), float(xd), float(yd), float(zd),
+            float(dt_s), self._c.arr, self._k.arr, out,
+        )
+        return VehicleTick(out.tolist(), (roll_c, pitch_c, self._k.yaw))
+
+    def _advance_block(
+        self,
+        state: np.ndarray,
+        desired_position: tuple[float, float, float],
+        dt_s: float,
+        n: int,
+        centers: np.ndarray,
+        radii: np.ndarray,
+        body_radius_m: float,
+        goal: np.ndarray,
+        goal_tolerance_m: float,
+        nan_min: bool,
+    ) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """``n`` ticks of :meth:`advance` toward one setpoint in one compiled call,
+        with the simulation loop's sphere and goal tests of the ticks in between.
+
+        The loop's block between two sensor ticks (the setpoint changes only
+        there). Tick ``i`` of the block (0 ... n-1) starts from the state
+        ``state`` for i = 0, else ``states[i - 1]``. Ticks 1 ... n-1 are
+        tested as the loop tests a tick: separation to the spheres of
+        ``centers[i - 1]`` (centre distance minus radius, m, the smallest of
+        them, NaN-propagating as ``np.min`` when ``nan_min``, else as Python's
+        ``min``) below ``body_radius_m`` is a collision; within
+        ``goal_tolerance_m`` of ``goal`` (NED, m) is the goal. The block stops
+        at the first such tick.
+
+        Returns
+        -------
+        states : ndarray, shape (n, 19)
+            State after each tick (rows past the stop are not written).
+        attitude : ndarray, shape (n, 3)
+            Roll, pitch, yaw command of each tick, rad.
+        stop : int
+            The tick of the block with the event, or ``n`` without one.
+        event : int
+            1: sphere collision, 2: goal, 0: none.
+        """
+        states = np.empty((n, N_STATE))
+        att = np.empty((n, 3))
+        xd, yd, zd = desired_position
+        stop, event = _block(
+            np.ascontiguousarray(state, dtype=np.float64), float(xd), float(yd), float(zd),
+            float(dt_s), self._c.arr, self._k.arr, centers, radii, float(body_radius_m),
+            goal, float(goal_tolerance_m), bool(nan_min), states, att,
+        )
+        return states, att, stop, event
+
+
+@njit(cache=True)
+def _tick(
+    x: np.ndarray, xd: float, yd: float, zd: float, dt: float, c: np.ndarray, k: np.ndarray,
+    out: np.ndarray,
+) -> tuple[float, float]:
+    """Controller, rotor clip and RK4 step: the new state into ``out`` (19,);
+    returns the commanded (roll, pitch), rad."""
+    cmd = np.empty(_O_LEN)
+    _control(x, xd, yd, zd, c, k, cmd)
+    _rk4_into(x, _clip_u(cmd[0:6], c), dt, c, out)
+    return cmd[_O_ROLL], cmd[_O_PITCH]
+
+
+@njit(cache=True)
+def _block(
+    x: np.ndarray, xd: float, yd: float, zd: float, dt: float, c: np.ndarray, k: np.ndarray,
+    centers: np.ndarray, radii: np.ndarray, body_r: float, goal: np.ndarray, goal_tol: float,
+    nan_min: bool, states: np.ndarray, att: np.ndarray,
+) -> tuple[int, int]:
+    """:meth:`Hexacopter._advance_block`'s kernel (the loop's per-tick tests in
+    the operation order of the loop's float code)."""
+    n = states.shape[0]
+    m = radii.shape[0]
+    gx, gy, gz = goal[0], goal[1], goal[2]
+    yaw = k[_K_YAW]
+    for i in range(n):
+        if i > 0:
+            s = states[i - 1]
+            px, py, pz = s[0], s[1], s[2]
+            if m > 0:
+                cen = centers[i - 1]
+                sep_min = 0.0
+                for j in range(m):
+                    dx, dy, dz = cen[j, 0] - px, cen[j, 1] - py, cen[j, 2] - pz
+                    sep = math.sqrt(dx * dx + dy * dy + dz * dz) - radii[j]
+                    if j == 0 or sep < sep_min:
+                        sep_min = sep
+                    elif nan_min and sep != sep:
+                        sep_min = sep
+                    if nan_min and sep_min != sep_min:
+                        break
+                if sep_min < body_r:
+                    return i, 1
+            ex, ey, ez = gx - px, gy - py, gz - pz
+            if math.sqrt(ex * ex + ey * ey + ez * ez) <= goal_tol:
+                return i, 2
+            roll_c, pitch_c = _tick(s, xd, yd, zd, dt, c, k, states[i])
+        else:
+            roll_c, pitch_c = _tick(x, xd, yd, zd, dt, c, k, states[i])
+        att[i, 0], att[i, 1], att[i, 2] = roll_c, pitch_c, yaw
+    return n, 0
