@@ -96,3 +96,65 @@ def test_many_far_obstacles_take_the_array_path_with_the_same_result():
     assert np.array_equal(many.state, few.state)
     assert many.obstacle_centers.shape == (many.t.size, 30, 3)
     np.testing.assert_allclose(many.separation.min(axis=0)[:1], few.separation.min(axis=0))
+
+
+def _sphere_separation(res) -> np.ndarray:
+    """Per-tick separation to sphere 0 in the loop's arithmetic, m."""
+    d = res.obstacle_centers[:, 0, :] - res.state[:, 0:3]
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]) - res.radii[0]
+
+
+def test_collision_and_goal_ticks_are_the_first_per_tick_events_at_every_phase():
+    """The loop flies a scan period per compiled call: a collision or the goal
+    between two scans still ends the run at the first tick it happens, at any
+    phase of the 10-tick period, with the logs cut there."""
+    phases_hit, phases_goal = set(), set()
+    for j in range(12):
+        scen = scenario_from_dict({
+            "name": "hit", "duration_s": 12.0, "uav": {"position": [0, 0, 0], "goal": [30, 0, 0]},
+            "obstacles": [{"radius": 1.0, "position": [15.0 + 0.0173 * j, 0.0, 0.0]}],
+        })  # fmt: skip
+        res = simulate(scen, "none", perception=False)
+        sep = _sphere_separation(res)
+        body, n = res.body_radius_m, res.t.size
+        assert res.outcome == "collision" and sep[-1] < body and np.all(sep[:-1] >= body)
+        assert res.collision_time_s == (n - 1) * scen.params.sim.dt_s
+        assert res.desired.shape == res.attitude_cmd.shape == (n, 3)
+        phases_hit.add((n - 1) % scen.params.sim.sensor_every_ticks)
+
+        free = scenario_from_dict({
+            "name": "free", "duration_s": 14.0,
+            "uav": {"position": [0, 0, 0], "goal": [30.0 + 0.0171 * j, 0, 0]},
+        })  # fmt: skip
+        res = simulate(free, "none", perception=False)
+        dist = np.linalg.norm(res.state[:, 0:3] - res.goal, axis=1)
+        tol = free.params.sim.goal_tolerance_m
+        assert res.outcome == "goal_reached" and dist[-1] <= tol and np.all(dist[:-1] > tol)
+        assert res.goal_time_s == (res.t.size - 1) * free.params.sim.dt_s
+        phases_goal.add((res.t.size - 1) % free.params.sim.sensor_every_ticks)
+    assert len(phases_hit) >= 6 and 0 in phases_hit | phases_goal
+    assert len(phases_goal) >= 6
+
+
+def test_moving_box_collision_is_tested_every_tick_as_before():
+    """A lorry driving across the path: the static separation log is, bit for
+    bit, the per-tick distance to the box placed at each tick, and the run
+    ends at the first tick below the body radius."""
+    from tubeavoid.scenario import scenario_from_toml
+    from tubeavoid.world.static import static_separation, statics_at
+
+    scen = scenario_from_toml(
+        'name = "lorry"\nduration_s = 20.0\n[uav]\nposition = [0.0, 0.0, 0.0]\n'
+        "goal = [30.0, 0.0, 0.0]\n[world]\nground_z_m = 5.0\n[[static]]\n"
+        'type = "box"\ncenter = [14.0, 14.0, 2.0]\nsize = [10.0, 2.5, 5.0]\n'
+        "velocity = [0.0, -3.0, 0.0]\n"
+    )
+    res = simulate(scen, "none")
+    dt = scen.params.sim.dt_s
+    truth = np.array([static_separation(p, statics_at(scen.statics, k * dt))
+                      for k, p in enumerate(res.state[:, 0:3])])  # fmt: skip
+    assert np.array_equal(res.static_separation, truth)
+    body = res.body_radius_m
+    assert res.outcome == "collision" and truth[-1] < body and np.all(truth[:-1] >= body)
+    assert res.collision_time_s == (res.t.size - 1) * dt
+    assert (res.t.size - 1) % scen.params.sim.sensor_every_ticks != 0  # between two scans

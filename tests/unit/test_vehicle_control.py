@@ -213,3 +213,120 @@ def test_bad_inputs_are_rejected():
         position_control(x, np.array([np.nan, 0.0, 0.0]), CTRL, VEH)
     with pytest.raises(ValueError):
         position_control(x[:13], np.zeros(3), CTRL, VEH)
+
+
+def test_outer_loop_and_thrust_numbers_in_the_linear_zone():
+    """5 cm north of a level hover: velocity command kp e, acceleration
+    kv (v_c - v) + (c_d / m) v_c, pitch atan2(-a_x, g), thrust m |a - g e3|,
+    the pitch moment of the attitude PD (computed here, not by the kernel)."""
+    x = hover_state(np.zeros(3), 0.0, VEH)
+    cmd = position_control(x, np.array([0.05, 0.0, 0.0]), CTRL, VEH)
+    vc = CTRL.position_gain_per_s * 0.05
+    ax = CTRL.velocity_gain_per_s * vc + VEH.linear_drag_coeff_nspm / VEH.mass_kg * vc
+    pitch = math.atan2(-ax, GRAVITY_MPS2)
+    np.testing.assert_allclose(cmd.velocity_cmd, [vc, 0.0, 0.0], rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(cmd.accel_cmd, [ax, 0.0, 0.0], rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(cmd.attitude_cmd, [0.0, pitch, 0.0], rtol=1e-15, atol=1e-300)
+    assert not cmd.saturated
+    assert cmd.thrust_n == pytest.approx(VEH.mass_kg * math.hypot(ax, GRAVITY_MPS2), rel=1e-12)
+    # q_e = conj(level) (x) q_d(pitch): its y part is sin(pitch / 2); no rates.
+    my = VEH.inertia_kgm2[1] * CTRL.attitude_gain_per_s2[1] * 2.0 * math.sin(0.5 * pitch)
+    assert cmd.moment_cmd_nm[1] == pytest.approx(my, rel=1e-12)
+    assert abs(cmd.moment_cmd_nm[0]) < 1e-15 and abs(cmd.moment_cmd_nm[2]) < 1e-15
+    # The rotor command produces exactly that thrust and moment.
+    from tubeavoid.vehicle import allocation_matrix
+
+    wrench = allocation_matrix(VEH) @ cmd.rotor_speed_cmd**2
+    np.testing.assert_allclose(wrench[:3], [cmd.thrust_n, 0.0, my], rtol=1e-9, atol=1e-12)
+
+
+def test_tilt_limit_holds_for_random_states_and_setpoints():
+    """The commanded specific force tilts at most max_tilt_deg from vertical and
+    the roll and pitch commands stay within it, over 500 random cases."""
+    rng = np.random.default_rng(11)
+    tilt = math.radians(CTRL.max_tilt_deg)
+    worst = 0.0
+    for _ in range(500):
+        x = hover_state(rng.normal(0.0, 5.0, 3), 0.0, VEH)
+        x[VEL] = rng.normal(0.0, 4.0, 3)
+        cmd = position_control(x, x[POS] + rng.normal(0.0, 50.0, 3), CTRL, VEH)
+        ax, ay, az = cmd.accel_cmd
+        angle = math.atan2(math.hypot(ax, ay), GRAVITY_MPS2 - az)
+        worst = max(worst, angle)
+        assert angle <= tilt + 1e-12
+        assert abs(cmd.attitude_cmd[0]) <= tilt and abs(cmd.attitude_cmd[1]) <= tilt
+        assert abs(az) <= CTRL.max_vertical_accel_mps2
+    assert worst > tilt - 1e-9  # the limit is reached, not only respected
+
+
+def test_advance_is_the_public_controller_then_rk4_bit_for_bit():
+    from tubeavoid.vehicle import Hexacopter
+
+    rng = np.random.default_rng(5)
+    ctrl = dataclasses.replace(CTRL, yaw_deg=25.0)
+    hexa = Hexacopter(VEH, ctrl)
+    for _ in range(300):
+        x = hover_state(rng.normal(0.0, 5.0, 3), math.radians(25.0), VEH)
+        x[VEL] = rng.normal(0.0, 2.0, 3)
+        x[10:13] = rng.normal(0.0, 1.0, 3)
+        d = x[POS] + rng.normal(0.0, 10.0, 3)
+        cmd = position_control(x, d, ctrl, VEH)
+        tick = hexa.advance(x.tolist(), tuple(d.tolist()), DT)
+        assert isinstance(tick.state, list) and len(tick.state) == 19
+        assert np.array_equal(tick.state, rk4_step(x, cmd.rotor_speed_cmd, DT, VEH))
+        assert tick.attitude_cmd == tuple(cmd.attitude_cmd.tolist())
+
+
+def test_closed_loop_hover_is_an_equilibrium():
+    from tubeavoid.vehicle import Hexacopter
+
+    hexa = Hexacopter(VEH, CTRL)
+    p0 = np.array([1.0, -2.0, -7.0])
+    x = hexa.hover_state(p0).tolist()
+    for _ in range(2000):  # 10 s
+        x = hexa.advance(x, tuple(p0.tolist()), DT).state
+    x = np.array(x)
+    assert np.linalg.norm(x[POS] - p0) < 1e-9 and np.linalg.norm(x[VEL]) < 1e-9
+    np.testing.assert_allclose(x[13:19], hover_rotor_speed(VEH), rtol=1e-12)
+
+
+def test_advance_block_is_repeated_advance_and_stops_at_the_first_event():
+    """The loop's compiled block: n ticks of advance bit for bit, the sphere
+    and goal tests of ticks 1 .. n-1, stopping at the first."""
+    from tubeavoid.vehicle import Hexacopter
+
+    hexa = Hexacopter(VEH, CTRL)
+    x0 = hexa.hover_state(np.zeros(3))
+    x0[VEL] = [3.0, 0.0, 0.0]
+    goal = np.array([30.0, 0.0, 0.0])
+    n = 40
+    ref, att = [x0], []
+    for _ in range(n):
+        tick = hexa.advance(ref[-1].tolist(), (30.0, 0.0, 0.0), DT)
+        ref.append(np.array(tick.state))
+        att.append(tick.attitude_cmd)
+    ref = np.array(ref)
+    # A sphere far away: no event, every tick flown.
+    far = np.tile([[500.0, 0.0, 0.0]], (n - 1, 1, 1))
+    radii = np.array([1.0])
+    st, at, stop, event = hexa._advance_block(x0, (30.0, 0.0, 0.0), DT, n, far, radii,
+                                              0.4, goal, 0.5, False)  # fmt: skip
+    assert (stop, event) == (n, 0)
+    assert np.array_equal(st, ref[1:]) and np.array_equal(at, np.array(att))
+    # A sphere whose surface the vehicle reaches between ticks 17 and 18: the
+    # first tick with separation < 0.4 m is the event.
+    centre = ref[18, 0:3] + [0.4 + 1.0 - 1e-6, 0.0, 0.0]
+    near = np.tile(centre, (n - 1, 1, 1))
+    sep = np.linalg.norm(ref[1:n, 0:3] - centre, axis=1) - 1.0
+    first = int(np.argmax(sep < 0.4)) + 1
+    assert first == 18
+    st, at, stop, event = hexa._advance_block(x0, (30.0, 0.0, 0.0), DT, n, near, radii,
+                                              0.4, goal, 0.5, False)  # fmt: skip
+    assert (stop, event) == (first, 1)
+    assert np.array_equal(st[:first], ref[1 : first + 1])
+    # A goal within tolerance from tick 25 on; the sphere removed.
+    g = ref[25, 0:3] + [0.5 - 1e-9, 0.0, 0.0]
+    st, at, stop, event = hexa._advance_block(x0, (30.0, 0.0, 0.0), DT, n, far[:, :0],
+                                              radii[:0], 0.4, g, 0.5, False)  # fmt: skip
+    assert np.linalg.norm(ref[24, 0:3] - g) > 0.5
+    assert (stop, event) == (25, 2)

@@ -212,3 +212,91 @@ def test_rk4_keeps_quaternion_unit_and_validates_shapes():
         rk4_step(x[:18], np.zeros(6), DT, VEH)
     with pytest.raises(ValueError):
         hexacopter_derivative(0.0, x, np.zeros(5), VEH)
+
+
+def _reference_derivative(x: np.ndarray, u: np.ndarray, veh: VehicleParams) -> np.ndarray:
+    """The rigid-body model written independently of the kernels: rotation
+    matrix, allocation matrix, quaternion product, Euler's equations (NED, SI)."""
+    v, q, w_b, w = x[VEL], x[QUAT], x[OMEGA], x[ROTORS]
+    a = allocation_matrix(veh)
+    wrench = a @ (w * w)
+    thrust, moment = wrench[0], wrench[1:]
+    # Third column of R(q), in the form that is not normalised: RK4's stage
+    # states carry a quaternion slightly off unit length.
+    qw_, qx_, qy_, qz_ = q
+    r3 = np.array([2 * (qx_ * qz_ + qw_ * qy_), 2 * (qy_ * qz_ - qw_ * qx_),
+                   1 - 2 * (qx_ * qx_ + qy_ * qy_)])  # fmt: skip
+    acc = (
+        np.array([0.0, 0.0, GRAVITY_MPS2])
+        - thrust / veh.mass_kg * r3
+        - veh.linear_drag_coeff_nspm / veh.mass_kg * v
+    )
+    qw, qv = q[0], q[1:]
+    q_dot = 0.5 * np.concatenate([[-qv @ w_b], qw * w_b + np.cross(qv, w_b)])
+    j = np.array(veh.inertia_kgm2)
+    w_dot = (moment - np.cross(w_b, j * w_b) - veh.angular_drag_coeff_nmsprad * w_b) / j
+    u_c = np.clip(u, veh.rotor_speed_min_radps, veh.rotor_speed_max_radps)
+    rotor_dot = (u_c - w) / veh.motor_time_constant_s
+    return np.concatenate([v, acc, q_dot, w_dot, rotor_dot])
+
+
+def _random_state(rng: np.random.Generator) -> np.ndarray:
+    x = np.empty(N_STATE)
+    x[POS] = rng.normal(0.0, 10.0, 3)
+    x[VEL] = rng.normal(0.0, 3.0, 3)
+    q = rng.normal(size=4)
+    x[QUAT] = q / np.linalg.norm(q)
+    x[OMEGA] = rng.normal(0.0, 2.0, 3)
+    x[ROTORS] = rng.uniform(200.0, 900.0, 6)
+    return x
+
+
+def test_compiled_derivative_matches_an_independent_rigid_body_model():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x = _random_state(rng)
+        u = rng.uniform(-100.0, 1100.0, 6)  # outside the limits too: clipped
+        dx = hexacopter_derivative(0.0, x, u, VEH)
+        ref = _reference_derivative(x, u, VEH)
+        np.testing.assert_allclose(dx, ref, rtol=1e-11, atol=1e-9)
+        # For a unit quaternion that column is R's (quat_to_rotmat).
+        acc_r = (GRAVITY_MPS2 * np.eye(3)[2] - VEH.linear_drag_coeff_nspm / VEH.mass_kg * x[VEL]
+                 - VEH.thrust_coeff * np.sum(x[ROTORS] ** 2) / VEH.mass_kg
+                 * quat_to_rotmat(x[QUAT])[:, 2])  # fmt: skip
+        np.testing.assert_allclose(dx[VEL], acc_r, rtol=1e-11, atol=1e-9)
+
+
+def test_compiled_rk4_is_the_classical_rk4_of_the_model():
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        x = _random_state(rng)
+        u = rng.uniform(0.0, 900.0, 6)
+        k1 = _reference_derivative(x, u, VEH)
+        k2 = _reference_derivative(x + 0.5 * DT * k1, u, VEH)
+        k3 = _reference_derivative(x + 0.5 * DT * k2, u, VEH)
+        k4 = _reference_derivative(x + DT * k3, u, VEH)
+        ref = x + DT / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        ref[QUAT] /= np.linalg.norm(ref[QUAT])
+        np.testing.assert_allclose(rk4_step(x, u, DT, VEH), ref, rtol=1e-12, atol=1e-12)
+
+
+def test_kernels_are_compiled_once_whatever_the_input_types():
+    """Lists, integer, float32, strided and read-only inputs all reach the one
+    float64 signature of each compiled kernel (a new signature costs seconds)."""
+    from tubeavoid.vehicle import dynamics
+
+    x = hover_state(np.array([1.0, 2.0, -3.0]), 0.3, VEH)
+    w = np.rint(x[ROTORS])  # whole rad/s: the same value in every dtype below
+    ro = x.copy()
+    ro.flags.writeable = False
+    strided = np.repeat(x, 2)[::2]
+    ref = rk4_step(x, w, DT, VEH)
+    assert not np.array_equal(ref, x)
+    for xs, us in ((x.tolist(), w.tolist()), (strided, w.astype(np.float32)),
+                   (ro, w.astype(int)), (x, w.astype(np.int32))):  # fmt: skip
+        assert np.array_equal(rk4_step(xs, us, DT, VEH), ref)
+    assert np.array_equal(rk4_step(x, w, 1, VEH), rk4_step(x, w, 1.0, VEH))  # integer step
+    dx = hexacopter_derivative(0.0, x, w, VEH)
+    assert np.array_equal(hexacopter_derivative(0.0, ro, w.astype(np.float32), VEH), dx)
+    assert len(dynamics._rk4_kernel.signatures) == 1
+    assert len(dynamics._derivative_kernel.signatures) == 1

@@ -45,6 +45,7 @@ from tubeavoid.vehicle.dynamics import (
     _V_WMAX,
     _V_WMIN,
     _consts,
+    _f64,
     _quat_from_roll_pitch,
 )
 
@@ -248,7 +249,7 @@ def position_control(
     """
     c = _consts(veh)
     k = _ctrl_consts(ctrl)
-    xa = np.ascontiguousarray(x, dtype=np.float64)
+    xa = _f64(x)
     if isinstance(desired_position, np.ndarray):
         xd, yd, zd = desired_position.tolist()
     else:

@@ -326,6 +326,12 @@ def _rk4_kernel(x: np.ndarray, u: np.ndarray, dt: float, c: np.ndarray) -> np.nd
     return out
 
 
+def _f64(v: object) -> np.ndarray:
+    """``v`` as the kernels' one argument type: a writeable, C-contiguous float64 array."""
+    a = np.ascontiguousarray(v, dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
+
+
 def hexacopter_derivative(
     t: float, x: np.ndarray, u: np.ndarray, params: VehicleParams
 ) -> np.ndarray:
@@ -347,8 +353,7 @@ def hexacopter_derivative(
     ndarray, shape (19,)
         dx/dt in the units of ``x`` per second.
     """
-    xa = np.ascontiguousarray(x, dtype=np.float64)
-    ua = np.ascontiguousarray(u, dtype=np.float64)
+    xa, ua = _f64(x), _f64(u)
     if xa.shape != (N_STATE,) or ua.shape != (N_ROTORS,):
         raise ValueError(f"expected x (19,) and u (6,), got {xa.shape} and {ua.shape}")
     return _derivative_kernel(xa, ua, _consts(params).arr)
@@ -374,8 +379,7 @@ def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, params: VehicleParams) -> 
     ndarray, shape (19,)
         State at ``t + dt``, quaternion renormalised to unit length.
     """
-    xa = np.ascontiguousarray(x, dtype=np.float64)
-    ua = np.ascontiguousarray(u, dtype=np.float64)
+    xa, ua = _f64(x), _f64(u)
     if xa.shape != (N_STATE,) or ua.shape != (N_ROTORS,):
         raise ValueError(f"expected x (19,) and u (6,), got {xa.shape} and {ua.shape}")
     return _rk4_kernel(xa, ua, float(dt), _consts(params).arr)

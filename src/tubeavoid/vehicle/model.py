@@ -3,13 +3,14 @@
 :class:`Hexacopter` holds the derived constants of its
 :class:`~tubeavoid.params.VehicleParams` and
 :class:`~tubeavoid.params.ControllerParams` (allocation inverse, inertia terms,
-gains, tilt limit) and offers the vehicle's operations on the state layout of
+gains, tilt limit; each a float64 array for the compiled kernels) and offers
+the vehicle's operations on the state layout of
 :mod:`tubeavoid.vehicle.dynamics` (NED, SI). The simulation loop, the tests
-and users call the same object; as in python-control, where ``_rhs`` sits
-beside ``dynamics``, the float kernels stay private inside it:
-:meth:`Hexacopter.advance` is the loop's tick (controller, then one RK4 step
-with the rotor command held) on a list of 19 floats, bit for bit the public
-:meth:`control` + :meth:`rk4_step` without their array wrappers.
+and users call the same object and the same numba kernels (``cache=True``, no
+fastmath): :meth:`Hexacopter.advance` is one tick (controller, then one RK4
+step with the rotor command held), bit for bit the public :meth:`control` +
+:meth:`rk4_step`; the loop flies the ticks between two scans in one call of
+the same tick kernel (``_advance_block``).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from tubeavoid.vehicle.dynamics import (
     N_STATE,
     _clip_u,
     _consts,
+    _f64,
     _rk4_into,
     hexacopter_derivative,
     hover_state,
@@ -121,7 +123,7 @@ class Hexacopter:
         xd, yd, zd = desired_position
         out = np.empty(N_STATE)
         roll_c, pitch_c = _tick(
-            np.ascontiguousarray(state, dtype=np.float64), float(xd), float(yd), float(zd),
+            _f64(state), float(xd), float(yd), float(zd),
             float(dt_s), self._c.arr, self._k.arr, out,
         )
         return VehicleTick(out.tolist(), (roll_c, pitch_c, self._k.yaw))
@@ -167,9 +169,9 @@ class Hexacopter:
         att = np.empty((n, 3))
         xd, yd, zd = desired_position
         stop, event = _block(
-            np.ascontiguousarray(state, dtype=np.float64), float(xd), float(yd), float(zd),
-            float(dt_s), self._c.arr, self._k.arr, centers, radii, float(body_radius_m),
-            goal, float(goal_tolerance_m), bool(nan_min), states, att,
+            _f64(state), float(xd), float(yd), float(zd),
+            float(dt_s), self._c.arr, self._k.arr, _f64(centers), _f64(radii),
+            float(body_radius_m), _f64(goal), float(goal_tolerance_m), bool(nan_min), states, att,
         )
         return states, att, stop, event
 
