@@ -11,11 +11,12 @@ use (a fraction of a second).
   rather than on its first scan. The calls go through the public functions
   (the guidance laws, then an :class:`~tubeavoid.avoider.Avoider` on a few
   simulated scans), so they compile exactly the signatures a flight uses.
-* :func:`start_warmup` runs it in a second process, guidance first. A
-  single-threaded job on a fresh install (``tubeavoid demo``) compiles the
-  perception kernels for its first scan meanwhile, and finds the guidance and
-  tracking kernels in the cache when it reaches them: the two compilations
-  overlap on two cores. If the job gets there first it compiles them itself,
+* :func:`start_warmup` runs it in a second process, guidance first, the
+  simulator's vehicle kernels last. A single-threaded job on a fresh install
+  (``tubeavoid demo``) compiles the vehicle kernels for its first tick and
+  the perception kernels for its first scan meanwhile, and finds the
+  guidance and tracking kernels in the cache when it reaches them: the
+  compilations overlap on two cores. If the job gets there first it compiles them itself,
   as without the warm-up; the results are the same either way (numba writes
   a cache entry atomically, and a kernel's machine code does not depend on
   which process compiled it).
@@ -32,7 +33,9 @@ import numpy as np
 __all__ = ["start_warmup", "warm_kernels"]
 
 
-def warm_kernels(algorithms: Sequence[str] = ("tube-safe",), scenes: bool = True) -> float:
+def warm_kernels(
+    algorithms: Sequence[str] = ("tube-safe",), scenes: bool = True, vehicle: bool = True
+) -> float:
     """Run every compiled kernel of the laws' onboard pipelines once.
 
     Parameters
@@ -44,6 +47,10 @@ def warm_kernels(algorithms: Sequence[str] = ("tube-safe",), scenes: bool = True
         at the vehicle (ground segmentation, the structure split and the
         structure motion kernels; 1.3-1.6 s of compilation of the motion
         kernels alone on a cold cache).
+    vehicle : bool
+        Also the simulator's vehicle kernels (controller and RK4 tick, the
+        loop's block of ticks), by a 0.1 s obstacle-free simulation, last
+        (about 3 s of compilation on a cold cache, 0.2 s to load).
 
     Returns
     -------
@@ -102,18 +109,30 @@ def warm_kernels(algorithms: Sequence[str] = ("tube-safe",), scenes: bool = True
             scan = lidar_scan(np.zeros(3), np.zeros((0, 3)), np.zeros(0), lidar, time_s=t,
                               statics=[ground, lorry.at(t)])
             av.step(t, scan.points, np.zeros(3), np.zeros(3), goal, np.zeros(3))
+    if vehicle:
+        # 4. The simulator's vehicle: the loop's own call, with a flight's
+        # argument types. Last: a simulation needs it at its first tick, so
+        # a job that simulates compiles it itself before this process gets
+        # here (which then only loads it), and this process's core goes to
+        # the kernels the job needs later.
+        from tubeavoid.scenario import scenario_from_dict
+        from tubeavoid.sim import simulate
+
+        free = {"name": "warmup", "duration_s": 0.1,
+                "uav": {"position": [0.0, 0.0, 0.0], "goal": [30.0, 0.0, 0.0]}}
+        simulate(scenario_from_dict(free), "none", perception=False)
     return time.perf_counter() - t0
 
 
-def _warm(algorithms: tuple[str, ...], scenes: bool) -> None:
+def _warm(algorithms: tuple[str, ...], scenes: bool, vehicle: bool) -> None:
     try:
-        warm_kernels(algorithms, scenes)
+        warm_kernels(algorithms, scenes, vehicle)
     except Exception:  # noqa: BLE001 - best effort: the job compiles what is missing itself
         pass
 
 
 def start_warmup(
-    algorithms: Sequence[str] = ("tube-safe",), scenes: bool = False
+    algorithms: Sequence[str] = ("tube-safe",), scenes: bool = False, vehicle: bool = True
 ) -> multiprocessing.Process | None:
     """Start :func:`warm_kernels` in a background process (daemon, spawned).
 
@@ -124,6 +143,8 @@ def start_warmup(
     scenes : bool
         Also the scene kernels (ground, structure); default off: the paper's
         scenarios (``tubeavoid demo``) have no ground.
+    vehicle : bool
+        Also the simulator's vehicle kernels (default: the demo simulates).
 
     Returns
     -------
@@ -133,7 +154,7 @@ def start_warmup(
     """
     try:
         proc = multiprocessing.get_context("spawn").Process(
-            target=_warm, args=(tuple(algorithms), scenes), daemon=True,
+            target=_warm, args=(tuple(algorithms), scenes, vehicle), daemon=True,
             name="tubeavoid-warmup",
         )
         proc.start()

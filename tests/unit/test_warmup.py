@@ -11,13 +11,15 @@ def test_warm_kernels_reaches_the_guidance_and_pipeline_kernels():
     from tubeavoid.guidance import selection
     from tubeavoid.perception import bounding, clustering
     from tubeavoid.tracking import structure
+    from tubeavoid.vehicle import model
 
     seconds = warm_kernels(("tube", "cone", "none"))
     assert np.isfinite(seconds) and seconds > 0.0
     # The compiled entry points each got a signature of a real flight's types.
     for dispatcher in (selection._ranked_first_pass, selection._evaluate,
                        clustering._single_linkage, bounding._label_order,
-                       structure._depth_image, structure._free_count):
+                       structure._depth_image, structure._free_count,
+                       model._block):
         assert dispatcher.signatures, dispatcher.py_func.__name__
 
 

@@ -230,27 +230,14 @@ def _consts(p: VehicleParams) -> _Consts:
 
 
 @njit(cache=True)
-def _stage_deriv(
-    x: np.ndarray, k: np.ndarray, h: float, use_k: bool, u: np.ndarray, c: np.ndarray,
-    out: np.ndarray,
-) -> None:
-    """Derivative at the RK stage state ``x + h k`` (at ``x`` unless ``use_k``)
-    into ``out`` (19,); ``u`` already clipped to the rotor limits.
-
-    The stage state is formed in locals, in the operation order of the float
-    kernel it replaced (bit for bit); the derivative does not depend on
-    position, so position is not formed.
-    """
+def _deriv(x: np.ndarray, u: np.ndarray, c: np.ndarray, out: np.ndarray) -> None:
+    """State derivative at ``x`` (19,) into ``out`` (19,); ``u`` already clipped
+    to the rotor limits, ``c`` the vehicle constants. Position is not read (the
+    derivative does not depend on it)."""
     vx, vy, vz = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     p, q, r = x[10], x[11], x[12]
     w0, w1, w2, w3, w4, w5 = x[13], x[14], x[15], x[16], x[17], x[18]
-    if use_k:
-        vx, vy, vz = vx + h * k[3], vy + h * k[4], vz + h * k[5]
-        qw, qx, qy, qz = qw + h * k[6], qx + h * k[7], qy + h * k[8], qz + h * k[9]
-        p, q, r = p + h * k[10], q + h * k[11], r + h * k[12]
-        w0, w1, w2 = w0 + h * k[13], w1 + h * k[14], w2 + h * k[15]
-        w3, w4, w5 = w3 + h * k[16], w4 + h * k[17], w5 + h * k[18]
     kt, inv_m, cd = c[0], c[1], c[2]
     ixx, iyy, izz, inv_ixx, inv_iyy, inv_izz = c[3], c[4], c[5], c[6], c[7], c[8]
     cw, it = c[9], c[10]
@@ -295,16 +282,29 @@ def _rk4_into(
     x: np.ndarray, u: np.ndarray, dt: float, c: np.ndarray, out: np.ndarray
 ) -> None:
     """One RK4 step into ``out`` (19,), the clipped rotor command ``u`` held
-    over the step; quaternion renormalised."""
+    over the step; quaternion renormalised.
+
+    Stage state ``x + h k`` element by element (position is not formed: the
+    derivative does not read it), in the operation order of the float code
+    this kernel replaced, bit for bit.
+    """
     h2 = 0.5 * dt
-    ks = np.empty((4, N_STATE))
-    _stage_deriv(x, x, 0.0, False, u, c, ks[0])
-    _stage_deriv(x, ks[0], h2, True, u, c, ks[1])
-    _stage_deriv(x, ks[1], h2, True, u, c, ks[2])
-    _stage_deriv(x, ks[2], dt, True, u, c, ks[3])
+    k1, k2, k3, k4 = np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE)
+    s = np.empty(N_STATE)
+    s[0], s[1], s[2] = x[0], x[1], x[2]
+    _deriv(x, u, c, k1)
+    for i in range(3, N_STATE):
+        s[i] = x[i] + h2 * k1[i]
+    _deriv(s, u, c, k2)
+    for i in range(3, N_STATE):
+        s[i] = x[i] + h2 * k2[i]
+    _deriv(s, u, c, k3)
+    for i in range(3, N_STATE):
+        s[i] = x[i] + dt * k3[i]
+    _deriv(s, u, c, k4)
     h6 = dt / 6.0
     for i in range(N_STATE):
-        out[i] = x[i] + h6 * (ks[0, i] + 2.0 * (ks[1, i] + ks[2, i]) + ks[3, i])
+        out[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     qw, qx, qy, qz = out[6], out[7], out[8], out[9]
     inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     out[6], out[7], out[8], out[9] = qw * inv, qx * inv, qy * inv, qz * inv
@@ -314,7 +314,7 @@ def _rk4_into(
 def _derivative_kernel(x: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
     """dx/dt of :func:`hexacopter_derivative` (``u`` clipped here)."""
     out = np.empty(N_STATE)
-    _stage_deriv(x, x, 0.0, False, _clip_u(u, c), c, out)
+    _deriv(x, _clip_u(u, c), c, out)
     return out
 
 

@@ -10,7 +10,7 @@ and users call the same object and the same numba kernels (``cache=True``, no
 fastmath): :meth:`Hexacopter.advance` is one tick (controller, then one RK4
 step with the rotor command held), bit for bit the public :meth:`control` +
 :meth:`rk4_step`; the loop flies the ticks between two scans in one call of
-the same tick kernel (``_advance_block``).
+the same kernel (``_advance_block``).
 """
 
 from __future__ import annotations
@@ -121,12 +121,12 @@ class Hexacopter:
             The new state (list of floats) and the step's attitude command.
         """
         xd, yd, zd = desired_position
-        out = np.empty(N_STATE)
-        roll_c, pitch_c = _tick(
-            _f64(state), float(xd), float(yd), float(zd),
-            float(dt_s), self._c.arr, self._k.arr, out,
-        )
-        return VehicleTick(out.tolist(), (roll_c, pitch_c, self._k.yaw))
+        states, att = np.empty((1, N_STATE)), np.empty((1, 3))
+        _block(
+            _f64(state), float(xd), float(yd), float(zd), float(dt_s), self._c.arr,
+            self._k.arr, _NO_CENTERS, _NO_RADII, 0.0, _NO_GOAL, 0.0, False, states, att,
+        )  # one tick: the loop's kernel with nothing to test
+        return VehicleTick(states[0].tolist(), (float(att[0, 0]), float(att[0, 1]), self._k.yaw))
 
     def _advance_block(
         self,
@@ -176,17 +176,9 @@ class Hexacopter:
         return states, att, stop, event
 
 
-@njit(cache=True)
-def _tick(
-    x: np.ndarray, xd: float, yd: float, zd: float, dt: float, c: np.ndarray, k: np.ndarray,
-    out: np.ndarray,
-) -> tuple[float, float]:
-    """Controller, rotor clip and RK4 step: the new state into ``out`` (19,);
-    returns the commanded (roll, pitch), rad."""
-    cmd = np.empty(_O_LEN)
-    _control(x, xd, yd, zd, c, k, cmd)
-    _rk4_into(x, _clip_u(cmd[0:6], c), dt, c, out)
-    return cmd[_O_ROLL], cmd[_O_PITCH]
+_NO_CENTERS = np.zeros((0, 0, 3))
+_NO_RADII = np.zeros(0)
+_NO_GOAL = np.zeros(3)
 
 
 @njit(cache=True)
@@ -199,6 +191,7 @@ def _block(
     the operation order of the loop's float code)."""
     n = states.shape[0]
     m = radii.shape[0]
+    cmd = np.empty(_O_LEN)
     gx, gy, gz = goal[0], goal[1], goal[2]
     yaw = k[_K_YAW]
     for i in range(n):
@@ -222,8 +215,9 @@ def _block(
             ex, ey, ez = gx - px, gy - py, gz - pz
             if math.sqrt(ex * ex + ey * ey + ez * ez) <= goal_tol:
                 return i, 2
-            roll_c, pitch_c = _tick(s, xd, yd, zd, dt, c, k, states[i])
-        else:
-            roll_c, pitch_c = _tick(x, xd, yd, zd, dt, c, k, states[i])
-        att[i, 0], att[i, 1], att[i, 2] = roll_c, pitch_c, yaw
+        s = x if i == 0 else states[i - 1]
+        # One tick: controller, rotor clip, RK4 step.
+        _control(s, xd, yd, zd, c, k, cmd)
+        _rk4_into(s, _clip_u(cmd[0:6], c), dt, c, states[i])
+        att[i, 0], att[i, 1], att[i, 2] = cmd[_O_ROLL], cmd[_O_PITCH], yaw
     return n, 0
