@@ -2,8 +2,10 @@
 
 Run: ``python benchmarks/bench_vehicle.py``. Prints microseconds per call and
 simulated seconds per wall second for the vehicle alone (target: one tick well
-under 60 us, i.e. the vehicle alone far above 50x real time). The last row is
-the simulation loop's own tick, :meth:`tubeavoid.vehicle.Hexacopter.advance`.
+under 60 us, i.e. the vehicle alone far above 50x real time). The last rows are
+one :meth:`tubeavoid.vehicle.Hexacopter.advance` a call, and the simulation
+loop's own call: a scan period of 10 ticks in one call of the same compiled
+kernel (``Hexacopter._advance_block``), per tick.
 """
 
 from __future__ import annotations
@@ -64,13 +66,25 @@ def main() -> None:
         for _ in range(n):
             x = hexa.advance(x, goal_t, dt).state
 
+    every = SimParams().sensor_every_ticks
+    no_centers, no_radii = np.zeros((every - 1, 0, 3)), np.zeros(0)
+
+    def block_flight(n: int) -> None:
+        # The simulation loop's call: one scan period (10 ticks) per call.
+        x = x0
+        for _ in range(n // every):
+            states, *_ = hexa._advance_block(x, goal_t, dt, every, no_centers, no_radii,
+                                             0.4, goal, 0.5, False)  # fmt: skip
+            x = states[-1]
+
     n_flight = int(round(12.0 / dt))  # the 30 m obstacle-free flight
     rows = [
         ("hexacopter_derivative", _best_of(deriv, 2000)),
         ("position_control", _best_of(control, 2000)),
         ("rk4_step", _best_of(step, 2000)),
         ("tick in a 12 s, 30 m flight", _best_of(flight, n_flight, repeats=3)),
-        ("loop tick (Hexacopter.advance)", _best_of(loop_flight, n_flight, repeats=3)),
+        ("tick (Hexacopter.advance)", _best_of(loop_flight, n_flight, repeats=3)),
+        ("loop tick (10-tick block)", _best_of(block_flight, n_flight, repeats=3)),
     ]
     print(f"{'call':<32} {'us/call':>9}")
     for name, sec in rows:

@@ -176,7 +176,7 @@ def simulate(
                         (cx - px) * (cx - px) + (cy - py) * (cy - py) + (cz - pz) * (cz - pz)
                     )
                     - rad
-                    for (cx, cy, cz), rad in zip(truth.rows(k), radii_l, strict=True)
+                    for (cx, cy, cz), rad in zip(truth.centers(k).tolist(), radii_l, strict=True)
                 )
             else:
                 c = truth.centers(k)
@@ -358,8 +358,11 @@ threatening obstacle; 400 rows of 3 floats, an index and a flag: 13 kB a
 decision, and a replay draws at most 400)."""
 
 _FEW_OBSTACLES = 16
-"""Up to this many obstacles the per-tick collision test runs on floats; above
-it on arrays (10,000 far obstacles: about 0.1 ms a tick instead of 3 ms)."""
+"""Up to this many obstacles the collision test of a sensor tick runs on
+floats, above it on arrays (10,000 far obstacles: about 0.1 ms a tick instead
+of 3 ms); the compiled test of the ticks in between takes the smallest
+separation as Python's ``min`` does up to this many, as ``np.min`` above (they
+differ only with a NaN separation)."""
 
 _TRUTH_BLOCK_TICKS = 1000
 """Ticks of obstacle truth computed at once (5 s at 200 Hz)."""
@@ -382,7 +385,6 @@ class _Truth:
     def __init__(self, obstacles, dt: float, n_ticks: int) -> None:
         self._obstacles, self._dt, self._n = obstacles, dt, n_ticks + 1
         self._blocks: list[np.ndarray] = []
-        self._rows: list[list] = []
 
     def _block(self, b: int) -> int:
         while len(self._blocks) <= b:
@@ -393,18 +395,12 @@ class _Truth:
             else:
                 blk = np.zeros((t.size, 0, 3))
             self._blocks.append(blk)
-            self._rows.append(blk.tolist() if len(self._obstacles) <= _FEW_OBSTACLES else [])
         return b
 
     def centers(self, k: int) -> np.ndarray:
         """Centres at tick ``k``, (M, 3), NED, m."""
         b = self._block(k // _TRUTH_BLOCK_TICKS)
         return self._blocks[b][k - b * _TRUTH_BLOCK_TICKS]
-
-    def rows(self, k: int) -> list:
-        """Centres at tick ``k`` as lists of floats (few obstacles only)."""
-        b = self._block(k // _TRUTH_BLOCK_TICKS)
-        return self._rows[b][k - b * _TRUTH_BLOCK_TICKS]
 
     def span(self, lo: int, hi: int) -> np.ndarray:
         """Centres of ticks lo .. hi-1, (hi - lo, M, 3), C-contiguous, NED, m."""
@@ -422,7 +418,7 @@ class _Truth:
         """Centres of ticks 0 .. n-1, (n, M, 3); the blocks are released."""
         self._block((n - 1) // _TRUTH_BLOCK_TICKS)
         out = np.concatenate(self._blocks[: (n - 1) // _TRUTH_BLOCK_TICKS + 1], axis=0)[:n]
-        self._blocks, self._rows = [], []
+        self._blocks = []
         return out
 
 
