@@ -14,8 +14,10 @@ Each row runs the scenario ``--repeat`` times and gives the best and the
 median wall time and the real-time factor of each; the best is the figure
 least disturbed by other load on the machine. Sim I is also run with a
 1-degree LiDAR (about a quarter of the points) to show how the cost scales
-with the number of returns. Target (issue 2): Sim I with the LiDAR on at
-least 50 times real time on this 2-core machine.
+with the number of returns. Targets on this 2-core machine: Sim I with the
+LiDAR on at least 50 times real time (issue 2); closed loop with the tube,
+Sim I at least 60 and Sim II at least 40 times real time, the LiDAR
+resolution and the control rate unchanged (issue 15).
 """
 
 from __future__ import annotations
@@ -79,10 +81,16 @@ def main() -> None:
         )
     world = factor[("world", "sim1", "none")]
     full = factor[("closed loop", "sim1", "tube")]
+    full2 = factor[("closed loop", "sim2", "tube")]
     print(
         f"\nissue 2 target, Sim I with the LiDAR on >= 50x real time: world {world:.0f}x "
         f"({'met' if world >= 50 else 'NOT met'}); closed loop with the tube "
         f"{full:.0f}x ({'met' if full >= 50 else 'NOT met'})"
+    )
+    print(
+        f"issue 15 target, closed loop with the tube, Sim I >= 60x: {full:.0f}x "
+        f"({'met' if full >= 60 else 'NOT met'}); Sim II >= 40x: {full2:.0f}x "
+        f"({'met' if full2 >= 40 else 'NOT met'})"
     )
 
 
