@@ -1,5 +1,6 @@
-"""The loop's fast paths change nothing: the float controller/RK4 path against
-the public functions, and the world-only mode against the full loop."""
+"""The loop's fast paths change nothing: its compiled blocks of vehicle ticks
+against the public functions (states, and the tick a run ends at), and the
+world-only mode against the full loop."""
 
 from __future__ import annotations
 
