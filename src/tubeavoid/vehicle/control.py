@@ -145,24 +145,16 @@ def _ctrl_consts(p: ControllerParams) -> _CtrlConsts:
 
 
 @njit(cache=True)
-def _min6(v: np.ndarray) -> float:
-    """``min(v[0], ..., v[5])`` as Python's ``min`` takes it (first kept unless a
-    later one is smaller)."""
-    m = v[0]
+def _lo_hi(v: np.ndarray) -> tuple[float, float]:
+    """``(min(v), max(v))`` of 6 values as Python's ``min`` and ``max`` take
+    them (the first kept unless a later one is smaller, resp. larger)."""
+    lo = hi = v[0]
     for i in range(1, 6):
-        if v[i] < m:
-            m = v[i]
-    return m
-
-
-@njit(cache=True)
-def _max6(v: np.ndarray) -> float:
-    """``max(v[0], ..., v[5])`` as Python's ``max`` takes it."""
-    m = v[0]
-    for i in range(1, 6):
-        if v[i] > m:
-            m = v[i]
-    return m
+        if v[i] < lo:
+            lo = v[i]
+        if v[i] > hi:
+            hi = v[i]
+    return lo, hi
 
 
 @njit(cache=True)
@@ -176,7 +168,7 @@ def _allocate(
     for i in range(6):
         j = _V_PINV + 4 * i
         mom[i] = c[j + 1] * mx + c[j + 2] * my + c[j + 3] * mz
-    m_lo, m_hi = _min6(mom), _max6(mom)
+    m_lo, m_hi = _lo_hi(mom)
     saturated = False
     room = hi - lo
     if m_hi - m_lo > room:
@@ -186,9 +178,10 @@ def _allocate(
             j = _V_PINV + 4 * i
             rp[i] = c[j + 1] * mx + c[j + 2] * my
             yw[i] = c[j + 3] * mz
-        if _max6(rp) - _min6(rp) >= room:
+        rp_lo, rp_hi = _lo_hi(rp)
+        if rp_hi - rp_lo >= room:
             # Even roll/pitch alone do not fit: scale them, drop yaw.
-            s = room / (_max6(rp) - _min6(rp))
+            s = room / (rp_hi - rp_lo)
             for i in range(6):
                 mom[i] = s * rp[i]
         else:
@@ -198,13 +191,14 @@ def _allocate(
                 s = 0.5 * (s_lo + s_hi)
                 for i in range(6):
                     trial[i] = rp[i] + s * yw[i]
-                if _max6(trial) - _min6(trial) <= room:
+                t_lo, t_hi = _lo_hi(trial)
+                if t_hi - t_lo <= room:
                     s_lo = s
                 else:
                     s_hi = s
             for i in range(6):
                 mom[i] = rp[i] + s_lo * yw[i]
-        m_lo, m_hi = _min6(mom), _max6(mom)
+        m_lo, m_hi = _lo_hi(mom)
     # A common shift of the squared speeds changes the thrust only (the moment
     # columns of the inverse sum to zero for the symmetric hexagon).
     col = thrust / (6.0 * c[0])
