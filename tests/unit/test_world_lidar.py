@@ -294,3 +294,62 @@ def test_bad_inputs():
         lidar_scan([0, 0, 0], [[5, 0, 0]], [1.0], LidarParams(max_incidence_deg=0.0))
     empty = lidar_scan([0, 0, 0], np.zeros((0, 3)), [], P)
     assert empty.points.shape == (0, 3) and empty.hit_index.dtype.kind == "i"
+
+
+def _cast_numpy(rows, cols, grid, rel, c2, rad, range_m, cos_inc_min):
+    """The block cast in numpy (the formulation the compiled pass replaced):
+    nearest near root per ray, kept if it returns; (ids, t, m, dirs)."""
+    _, _, cos_az, sin_az, cos_el, sin_el = grid
+    n_az, n_el = cos_az.size, cos_el.size
+    ce = cos_el[rows][:, None]
+    dx, dy = ce * cos_az[cols][None, :], ce * sin_az[cols][None, :]
+    dz = np.broadcast_to(-sin_el[rows][:, None], dx.shape)
+    best_t = np.full(dx.shape, np.inf)
+    best_m = np.zeros(dx.shape, dtype=np.int64)
+    best_r = np.zeros(dx.shape, dtype=bool)
+    for m in range(rel.shape[0]):
+        b = dx * rel[m, 0]
+        b += dy * rel[m, 1]
+        b += dz * rel[m, 2]
+        disc = b * b - c2[m]
+        hit = (disc >= 0.0) & (b > 0.0)
+        sq = np.sqrt(np.where(hit, disc, 0.0))
+        t = np.where(hit, c2[m] / np.where(hit, b + sq, 1.0), np.inf)
+        better = t < best_t
+        best_t[better], best_m[better] = t[better], m
+        best_r[better] = (sq >= cos_inc_min * rad[m])[better]
+    best_r &= best_t <= range_m
+    pole = (rows == 0) | (rows == n_el - 1)
+    best_r[pole, :] &= cols[None, :] == 0
+    ii, jj = np.nonzero(best_r)
+    dirs = np.column_stack([dx[ii, jj], dy[ii, jj], dz[ii, jj]])
+    return rows[ii] * n_az + cols[jj], best_t[ii, jj], best_m[ii, jj], dirs
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_block_cast_equals_the_numpy_formulation(seed):
+    from tubeavoid.world.lidar import _cast, _grid
+
+    rng = np.random.default_rng(seed)
+    par = LidarParams()
+    grid = _grid(float(par.azimuth_resolution_deg), float(par.elevation_resolution_deg))
+    n_az, n_el = grid[2].size, grid[4].size
+    m = int(rng.integers(1, 6))
+    rel = rng.normal(size=(m, 3)) * 8.0
+    rad = rng.uniform(0.5, 3.0, m)
+    rel *= np.maximum(1.0, (rad + 0.5) / np.linalg.norm(rel, axis=1))[:, None]  # outside
+    c2 = (rel * rel).sum(axis=1) - rad * rad
+    # A block around the first sphere's direction (seed 0: from the pole row).
+    d0 = np.linalg.norm(rel[0])
+    row0 = int((math.asin(-rel[0, 2] / d0) + 0.5 * math.pi) / (math.pi / (n_el - 1)))
+    col0 = int(math.atan2(rel[0, 1], rel[0, 0]) / (2.0 * math.pi / n_az))
+    lo = 0 if seed == 0 else min(max(row0 - 20, 0), n_el - 40)
+    rows = np.arange(lo, lo + 40)
+    cols = np.unique(np.concatenate([np.arange(col0 - 100, col0 + 100) % n_az,
+                                     rng.choice(n_az, size=50, replace=False)]))  # fmt: skip
+    cos_inc = math.cos(math.radians(par.max_incidence_deg))
+    got = _cast(rows, cols, grid, rel, c2, rad, par.range_m, cos_inc, True)
+    want = _cast_numpy(rows, cols, grid, rel, c2, rad, par.range_m, cos_inc)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)
+    assert got[1].size > 0

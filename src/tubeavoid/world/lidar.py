@@ -66,6 +66,7 @@ from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from tubeavoid.params import LidarParams
 from tubeavoid.types import Scan
@@ -217,66 +218,79 @@ def _cast(
     Returns the flat ray ids (if ``with_ids``: needed only to merge
     overlapping blocks, else None), ranges (m), sphere indices and unit
     directions (NED) of the rays whose nearest hit is within range and not
-    too grazing.
+    too grazing, in ray order (row-major in the block). One compiled pass
+    (:func:`_cast_block`).
     """
     _, _, cos_az, sin_az, cos_el, sin_el = grid
+    ids, t, m, d = _cast_block(
+        np.ascontiguousarray(rows, dtype=np.int64), np.ascontiguousarray(cols, dtype=np.int64),
+        cos_az, sin_az, cos_el, sin_el, np.ascontiguousarray(rel, dtype=np.float64),
+        np.ascontiguousarray(c2, dtype=np.float64), np.ascontiguousarray(rad, dtype=np.float64),
+        float(range_m), float(cos_inc_min),
+    )  # fmt: skip
+    return (ids if with_ids else None), t, m, d
+
+
+@njit(cache=True)
+def _cast_block(rows, cols, cos_az, sin_az, cos_el, sin_el, rel, c2, rad, range_m, cos_inc_min):
+    """:func:`_cast` on arrays: (ids, ranges, sphere indices, directions).
+
+    Per ray, direction ``(cos_el cos_az, cos_el sin_az, -sin_el)`` (NED); per
+    sphere, ``b = d . rel``, ``disc = b^2 - c2`` (c2 = |rel|^2 - r^2 > 0: the
+    sensor is outside), a hit where ``disc >= 0`` and ``b > 0`` at the near
+    root ``t = c2 / (b + sqrt(disc))`` (cancellation-free); the nearest hit
+    wins (the first sphere on ties), and it returns if ``sqrt(disc) >=
+    cos_inc_min r`` (cos of the incidence) and ``t <= range_m``. A grazing
+    hit still occludes what lies behind it. The pole rows hold a single ray
+    (azimuth 0). The arithmetic is that of the numpy form it replaced,
+    operation for operation."""
     n_az, n_el = cos_az.size, cos_el.size
-    ce = cos_el[rows][:, None]
-    dx = ce * cos_az[cols][None, :]
-    dy = ce * sin_az[cols][None, :]
-    dz = -sin_el[rows][:, None]
-    shape = dx.shape
-    best_t = best_m = best_ret = None
-    first_m = -1
-    for m in range(rel.shape[0]):
-        cx, cy, cz = rel[m]
-        b = dx * cx
-        b += dy * cy
-        b += dz * cz
-        disc = b * b
-        disc -= c2[m]
-        hit = (disc >= 0.0) & (b > 0.0)
-        if not hit.any():
-            continue
-        sq = np.sqrt(disc, out=np.zeros(shape), where=hit)
-        b += sq
-        # Near root in the cancellation-free form (c2 > 0: sensor outside).
-        t = np.divide(c2[m], b, out=np.full(shape, np.inf), where=hit)
-        # cos(incidence) = -d . n = sqrt(disc) / r at the near root.
-        returns = sq >= cos_inc_min * rad[m]
-        if best_t is None:
-            best_t, best_ret, first_m = t, returns, m
-            continue
-        if best_m is None:
-            best_m = np.full(shape, first_m, dtype=np.int64)
-        better = t < best_t
-        np.copyto(best_t, t, where=better)
-        np.copyto(best_ret, returns, where=better)
-        best_m[better] = m
-    if best_t is None:
-        empty = np.zeros(0, dtype=np.int64)
-        return (empty if with_ids else None), np.zeros(0), empty, np.zeros((0, 3))
-    # A grazing hit still occludes what lies behind it; it only fails to return.
-    best_ret &= best_t <= range_m
-    if rows[0] == 0:
-        # Pole rows hold a single ray (azimuth 0).
-        best_ret[0] &= cols == 0
-    if rows[-1] == n_el - 1:
-        best_ret[-1] &= cols == 0
-    # Flat indices and take(): much faster than 2-D nonzero and fancy indexing.
-    flat = np.flatnonzero(best_ret)
-    ii = flat // shape[1]
-    jj = flat - ii * shape[1]
-    dirs = np.empty((flat.size, 3))
-    dirs[:, 0] = dx.ravel().take(flat)
-    dirs[:, 1] = dy.ravel().take(flat)
-    dirs[:, 2] = dz.ravel().take(ii)
-    if best_m is None:
-        hit_m = np.full(flat.size, first_m, dtype=np.int64)
-    else:
-        hit_m = best_m.ravel().take(flat)
-    ids = rows.take(ii) * n_az + cols.take(jj) if with_ids else None
-    return ids, best_t.ravel().take(flat), hit_m, dirs
+    nr, nc = rows.size, cols.size
+    n_s = rel.shape[0]
+    best_t = np.empty(nr * nc)
+    best_m = np.empty(nr * nc, dtype=np.int64)
+    keep = np.zeros(nr * nc, dtype=np.bool_)
+    n_keep = 0
+    for a in range(nr):
+        i = rows[a]
+        ce, dz = cos_el[i], -sin_el[i]
+        pole = i == 0 or i == n_el - 1
+        for k in range(nc):
+            j = cols[k]
+            dx, dy = ce * cos_az[j], ce * sin_az[j]
+            bt, bm, ret = np.inf, -1, False
+            for m in range(n_s):
+                b = dx * rel[m, 0]
+                b += dy * rel[m, 1]
+                b += dz * rel[m, 2]
+                disc = b * b
+                disc -= c2[m]
+                if disc >= 0.0 and b > 0.0:
+                    sq = math.sqrt(disc)
+                    t = c2[m] / (b + sq)
+                    if t < bt:
+                        bt, bm, ret = t, m, sq >= cos_inc_min * rad[m]
+            q = a * nc + k
+            ok = ret and bt <= range_m and (not pole or j == 0)
+            best_t[q], best_m[q], keep[q] = bt, bm, ok
+            n_keep += ok
+    ids = np.empty(n_keep, dtype=np.int64)
+    t_out = np.empty(n_keep)
+    m_out = np.empty(n_keep, dtype=np.int64)
+    dirs = np.empty((n_keep, 3))
+    o = 0
+    for a in range(nr):
+        i = rows[a]
+        ce, dz = cos_el[i], -sin_el[i]
+        for k in range(nc):
+            q = a * nc + k
+            if keep[q]:
+                j = cols[k]
+                ids[o] = i * n_az + j
+                t_out[o], m_out[o] = best_t[q], best_m[q]
+                dirs[o, 0], dirs[o, 1], dirs[o, 2] = ce * cos_az[j], ce * sin_az[j], dz
+                o += 1
+    return ids, t_out, m_out, dirs
 
 
 def _rows_cols(
