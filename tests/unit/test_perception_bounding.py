@@ -165,24 +165,44 @@ def test_rim_fragments_merged_into_their_sphere():
     assert sorted(i for m in merged for i in m) == list(range(n_clusters))
 
 
-def test_gram_and_reduceat_moments_give_the_same_fits(monkeypatch):
-    """Few clusters take the Gram-matrix moments, many the row reduction: on
-    the same scan (three caps, each labelled by the sphere it lies on) both
-    give the same fits to rounding, and the fits recover the true centres."""
-    from tubeavoid.perception import bounding
+def test_gram_moments_are_the_sums_of_their_definition():
+    """The few-group moments (sequential sums, compiled) against exact sums
+    (math.fsum) of q, q q^T, q |q|^2, |q|^2 and |q|^4, q = p - ref."""
+    import math
 
+    from tubeavoid.perception.bounding import _gram_moments
+
+    rng = np.random.default_rng(9)
+    sizes = np.array([1, 5, 333, 20000])
+    P = rng.normal(size=(int(sizes.sum()), 3)) * 2.0 + np.array([12.0, -3.0, 1.0])
+    starts = np.concatenate([[0], np.cumsum(sizes[:-1])])
+    g = np.repeat(np.arange(sizes.size), sizes)
+    ref = P[starts]
+    s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts, g)
+    for k, (lo, n) in enumerate(zip(starts, sizes, strict=True)):
+        q = P[lo : lo + n] - ref[k]
+        b = (q * q).sum(axis=1)
+        exact = [math.fsum(v) for v in (q[:, 0], q[:, 1], q[:, 2], b, b * b)]
+        np.testing.assert_allclose(s1[k], exact[:3], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose([sb[k], sbb[k]], exact[3:], rtol=1e-12, atol=1e-12)
+        for a in range(3):
+            np.testing.assert_allclose(sqb[k, a], math.fsum(q[:, a] * b), rtol=1e-12, atol=1e-12)
+            for c in range(3):
+                want = math.fsum(q[:, a] * q[:, c])
+                np.testing.assert_allclose(s2[k, a, c], want, rtol=1e-12, atol=1e-12)
+                assert s2[k, a, c] == s2[k, c, a]
+
+
+def test_fits_of_three_caps_recover_the_true_spheres():
+    """Three caps of one scan, each labelled by the sphere it lies on: the fits
+    recover the true centres and radii (the moments' rounding is far below)."""
     centers = np.array([[6.0, 1.0, 3.0], [-4.0, 5.0, -2.0], [2.0, -7.0, 1.0]])
     radii = np.array([2.9, 1.5, 2.0])
     pts, hit = scan_spheres(np.zeros(3), centers, radii, res_deg=0.5)
     labels = hit.astype(np.int64)
-    few = bounding_spheres(pts, labels, 2.0, np.zeros(3))
-    monkeypatch.setattr(bounding, "_SLICED_GROUPS_MAX", 0)
-    many = bounding_spheres(pts, labels, 2.0, np.zeros(3))
-    assert [s.method for s in few] == [s.method for s in many] == ["fit"] * 3
-    for a, b, c, r in zip(few, many, centers, radii, strict=True):
-        assert np.allclose(a.center, b.center, rtol=0.0, atol=1e-10)
-        assert abs(a.fit_radius - b.fit_radius) < 1e-10
-        assert abs(a.radius - b.radius) < 1e-10
+    fits = bounding_spheres(pts, labels, 2.0, np.zeros(3))
+    assert [s.method for s in fits] == ["fit"] * 3
+    for a, c, r in zip(fits, centers, radii, strict=True):
         assert np.allclose(a.center, c, atol=1e-9) and abs(a.fit_radius - r) < 1e-9
 
 
@@ -233,17 +253,7 @@ def _fit_groups_numpy(P, starts, g):
 
     n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
     ref = P[starts]
-    if starts.size <= b._SLICED_GROUPS_MAX:
-        A = b._moment_rows(P, ref, g)
-        ends = np.append(starts[1:], P.shape[0])
-        G = np.empty((starts.size, 5, 5))
-        for k in range(starts.size):
-            Ak = A[:, starts[k] : ends[k]]
-            np.dot(Ak, Ak.T, out=G[k])
-        s1, s2, sqb = G[:, 0:3, 4], G[:, 0:3, 0:3].copy(), G[:, 0:3, 3]
-        sb, sbb = G[:, 3, 4], G[:, 3, 3]
-    else:
-        s1, s2, sqb, sb, sbb = b._reduceat_moments(P, ref, starts, g)
+    s1, s2, sqb, sb, sbb = b._gram_moments(P, ref, starts, g)
     centroid = ref + s1 / n[:, None]
     M = np.empty((starts.size, 4, 4))
     M[:, :3, :3] = 4.0 * s2

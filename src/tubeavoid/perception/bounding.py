@@ -20,9 +20,9 @@ and 7 cm of the centre for R = 2 m at 4 to 19 m. Whichever centre is used, the r
 is chosen so that the sphere encloses every point of the cluster plus the
 safety margin: ``r_s = max(max_i |p_i - c|, R_fit) + margin``.
 
-All clusters of a scan are fitted at once (moments by ``np.add.reduceat`` and a
-batched 4x4 solve), so the cost is a few passes over the points whatever the
-number of clusters.
+All clusters of a scan are fitted at once (moments in one compiled pass over
+the sorted points and a batched 4x4 solve), so the cost is a few passes over
+the points whatever the number of clusters.
 """
 
 from __future__ import annotations
@@ -98,26 +98,6 @@ _DEGENERATE_SPREAD = 1e-10
 points count as coplanar (or collinear) and no sphere is fitted."""
 
 
-_IU, _JU = np.triu_indices(3)
-"""Upper-triangle index pairs of a 3x3 matrix (the six second moments)."""
-_SLICED_GROUPS_MAX = 16
-"""Up to this many groups the fit moments come from per-group Gram matrices
-rather than one reduceat."""
-
-
-@njit(cache=True)
-def _moment_rows(P: np.ndarray, ref: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Rows (q, |q|^2, 1) of the Gram moments, (5, N), q = p - ref[g] (compiled:
-    one pass instead of a strided write and a reduction)."""
-    n = P.shape[0]
-    A = np.empty((5, n))
-    for i in range(n):
-        k = g[i]
-        q0, q1, q2 = P[i, 0] - ref[k, 0], P[i, 1] - ref[k, 1], P[i, 2] - ref[k, 2]
-        A[0, i], A[1, i], A[2, i] = q0, q1, q2
-        A[3, i] = q0 * q0 + q1 * q1 + q2 * q2
-        A[4, i] = 1.0
-    return A
 
 
 @njit(cache=True)
@@ -192,38 +172,61 @@ def _label_order(points: np.ndarray, labels: np.ndarray, n_labels: int):
 
 
 def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
-    """Moments of each group (few groups): one 5x5 Gram matrix A A^T per group
-    with columns A = (q, |q|^2, 1), q = p - ref, by a matrix product. A is
-    laid out (5, N), contiguous per moment, for fast row operations."""
-    A = _moment_rows(P, ref, g)
+    """Moments of each group about its reference point, q = p - ref:
+    sums of q, q q^T, q |q|^2, |q|^2 and |q|^4, in one compiled pass
+    (:func:`_gram_pass`)."""
     ends = np.append(starts[1:], P.shape[0])
-    G = np.empty((starts.size, 5, 5))
-    for k in range(starts.size):
-        Ak = A[:, starts[k] : ends[k]]
-        np.dot(Ak, Ak.T, out=G[k])
-    # Contiguous copies: one compiled signature for both moment paths.
-    return (G[:, 0:3, 4].copy(), G[:, 0:3, 0:3].copy(), G[:, 0:3, 3].copy(), G[:, 3, 4].copy(),
-            G[:, 3, 3].copy())
+    return _gram_pass(P, ref, starts, ends)
 
 
-def _reduceat_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
-    """Moments of each group (many groups) in one reduceat over the rows."""
-    q = P - ref[g]
-    b = np.einsum("ij,ij->i", q, q)
-    # All moments in one reduction: q, the 6 products q_a q_b, q |q|^2, |q|^2, |q|^4.
-    mom = np.empty((P.shape[0], 14))
-    mom[:, 0:3] = q
-    for col, (a, c) in enumerate(zip(_IU, _JU, strict=True), start=3):
-        np.multiply(q[:, a], q[:, c], out=mom[:, col])
-    np.multiply(q, b[:, None], out=mom[:, 9:12])
-    mom[:, 12] = b
-    np.multiply(b, b, out=mom[:, 13])
-    sums = np.add.reduceat(mom, starts, axis=0)
-    s2 = np.empty((starts.size, 3, 3))
-    s2[:, _IU, _JU] = sums[:, 3:9]
-    s2[:, _JU, _IU] = sums[:, 3:9]
-    return (sums[:, 0:3].copy(), s2, sums[:, 9:12].copy(), sums[:, 12].copy(),
-            sums[:, 13].copy())
+@njit(cache=True)
+def _gram_pass(P, ref, starts, ends):
+    """:func:`_gram_moments`: per group, sequential sums over its rows in order.
+
+    They replace, for few groups, the 5 x 5 Gram matrix A A^T of the rows
+    (q, |q|^2, 1) that a BLAS product gave, whose summation order and fused
+    multiply-adds depended on the BLAS kernel (and whose speed depended on
+    the slice's layout: 0.3-0.6 ms for 12-18k points on the contact scans of
+    Sim II), and for many groups a pairwise reduceat of 14 moment columns.
+    The sums are the same to rounding (relative 1e-12 for 20k points); the
+    order is now the same on every machine."""
+    k = starts.size
+    s1 = np.zeros((k, 3))
+    s2 = np.zeros((k, 3, 3))
+    sqb = np.zeros((k, 3))
+    sb = np.zeros(k)
+    sbb = np.zeros(k)
+    for j in range(k):
+        r0, r1, r2 = ref[j, 0], ref[j, 1], ref[j, 2]
+        a0 = a1 = a2 = 0.0
+        c00 = c01 = c02 = c11 = c12 = c22 = 0.0
+        e0 = e1 = e2 = 0.0
+        f = h = 0.0
+        for i in range(starts[j], ends[j]):
+            q0, q1, q2 = P[i, 0] - r0, P[i, 1] - r1, P[i, 2] - r2
+            b = q0 * q0 + q1 * q1 + q2 * q2
+            a0 += q0
+            a1 += q1
+            a2 += q2
+            c00 += q0 * q0
+            c01 += q0 * q1
+            c02 += q0 * q2
+            c11 += q1 * q1
+            c12 += q1 * q2
+            c22 += q2 * q2
+            e0 += q0 * b
+            e1 += q1 * b
+            e2 += q2 * b
+            f += b
+            h += b * b
+        s1[j, 0], s1[j, 1], s1[j, 2] = a0, a1, a2
+        s2[j, 0, 0], s2[j, 1, 1], s2[j, 2, 2] = c00, c11, c22
+        s2[j, 0, 1] = s2[j, 1, 0] = c01
+        s2[j, 0, 2] = s2[j, 2, 0] = c02
+        s2[j, 1, 2] = s2[j, 2, 1] = c12
+        sqb[j, 0], sqb[j, 1], sqb[j, 2] = e0, e1, e2
+        sb[j], sbb[j] = f, h
+    return s1, s2, sqb, sb, sbb
 
 
 @njit(cache=True, inline="always")
@@ -274,15 +277,13 @@ def _kasa_guard(n: np.ndarray, ev: np.ndarray, M: np.ndarray, rhs: np.ndarray) -
 
 
 @njit(cache=True)
-def _kasa_solution(P, g, starts, ref, M_inv, rhs, s1, s2, sqb, sb, sbb, n, valid,
-                   strided):  # fmt: skip
+def _kasa_solution(P, g, starts, ref, M_inv, rhs, s1, s2, sqb, sb, sbb, n, valid):
     """Solution of the normal equations and its statistics, per group: (valid,
     center (K, 3), radius, center_std, dist (N,), rms). Every value is formed
     as the numpy formulation forms it, so the result is bit for bit the same.
     numpy's ``einsum`` orders: ``kij,kj->ki`` adds (0 + 2) + (1 + 3);
-    ``ki,kij,kj->k`` term after term; ``ki,ki->k`` (0 + 2) + 1 on rows of
-    unit stride, but (0 + 1) + 2 with the strided rows of s1 and sqb that
-    the Gram path's moments were (``strided``)."""
+    ``ki,kij,kj->k`` term after term; ``ki,ki->k`` (0 + 2) + 1 (the rows of
+    s1 and sqb have unit stride on both moment paths)."""
     k_groups = n.size
     center = np.empty((k_groups, 3))
     radius = np.empty(k_groups)
@@ -303,12 +304,8 @@ def _kasa_solution(P, g, starts, ref, M_inv, rhs, s1, s2, sqb, sb, sbb, n, valid
         for i in range(3):
             for j in range(3):
                 quad += (c[i] * s2[k, i, j]) * c[j]
-        if strided:
-            e1 = (c[0] * s1[k, 0] + c[1] * s1[k, 1]) + c[2] * s1[k, 2]
-            e2 = (c[0] * sqb[k, 0] + c[1] * sqb[k, 1]) + c[2] * sqb[k, 2]
-        else:
-            e1 = (c[0] * s1[k, 0] + c[2] * s1[k, 2]) + c[1] * s1[k, 1]
-            e2 = (c[0] * sqb[k, 0] + c[2] * sqb[k, 2]) + c[1] * sqb[k, 1]
+        e1 = (c[0] * s1[k, 0] + c[2] * s1[k, 2]) + c[1] * s1[k, 1]
+        e2 = (c[0] * sqb[k, 0] + c[2] * sqb[k, 2]) + c[1] * sqb[k, 1]
         rss = 4.0 * quad + n[k] * kk * kk + sbb[k] + 4.0 * kk * e1 - 4.0 * e2 - 2.0 * kk * sb[k]
         s2_res = _np_maximum(rss, 0.0) / _np_maximum(n[k] - 4.0, 1.0)
         trace = (M_inv[k, 0, 0] + M_inv[k, 1, 1]) + M_inv[k, 2, 2]
@@ -326,21 +323,18 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     distance to its group's fitted centre; per group, the centroid. The
     small per-group algebra is compiled (:func:`_kasa_system`,
     :func:`_kasa_guard`, :func:`_kasa_solution`); the eigenvalues and the
-    inverse stay numpy's (LAPACK), so the result is bit for bit that of the
-    numpy formulation.
+    inverse stay numpy's (LAPACK), so given the moments the result is bit for
+    bit that of the numpy formulation. The moments are sequential sums
+    (:func:`_gram_pass`).
     """
     n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
     # Per-group reference point (its first row) keeps the moments well scaled.
     ref = P[starts]
-    strided = starts.size <= _SLICED_GROUPS_MAX
-    if strided:
-        s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts, g)
-    else:
-        s1, s2, sqb, sb, sbb = _reduceat_moments(P, ref, starts, g)
+    s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts, g)
     centroid, M, rhs, scatter = _kasa_system(ref, s1, s2, sqb, sb, n)
     valid = _kasa_guard(n, np.linalg.eigvalsh(scatter), M, rhs)
     valid, center, radius, center_std, dist, rms = _kasa_solution(
-        P, g, starts, ref, np.linalg.inv(M), rhs, s1, s2, sqb, sb, sbb, n, valid, strided
+        P, g, starts, ref, np.linalg.inv(M), rhs, s1, s2, sqb, sb, sbb, n, valid
     )
     return valid, center, radius, rms, center_std, dist, centroid
 
