@@ -277,6 +277,15 @@ def test_advance_is_the_public_controller_then_rk4_bit_for_bit():
         assert tick.attitude_cmd == tuple(cmd.attitude_cmd.tolist())
 
 
+def test_advance_rejects_a_state_of_the_wrong_length():
+    from tubeavoid.vehicle import Hexacopter
+
+    hexa = Hexacopter(VEH, CTRL)
+    x = hexa.hover_state(np.zeros(3)).tolist()
+    with pytest.raises(ValueError, match="19 elements"):
+        hexa.advance(x[:13], (1.0, 0.0, 0.0), DT)
+
+
 def test_closed_loop_hover_is_an_equilibrium():
     from tubeavoid.vehicle import Hexacopter
 

@@ -110,8 +110,8 @@ class Hexacopter:
     ) -> VehicleTick:
         """One control tick: controller, then an RK4 step of ``dt_s`` s.
 
-        ``state`` holds 19 floats (NED, SI) and ``desired_position`` three
-        finite floats (NED, m), neither validated. Equal, bit for bit, to
+        ``state`` holds 19 floats (NED, SI; ValueError otherwise) and
+        ``desired_position`` three finite floats (NED, m, not validated). Equal, bit for bit, to
         ``rk4_step(x, control(x, desired).rotor_speed_cmd, dt_s)``: the same
         compiled controller and RK4 kernels in one call.
 
@@ -121,9 +121,12 @@ class Hexacopter:
             The new state (list of floats) and the step's attitude command.
         """
         xd, yd, zd = desired_position
+        x = _f64(state)
+        if x.shape != (N_STATE,):  # the kernel does not check bounds
+            raise ValueError(f"state must have 19 elements, got shape {x.shape}")
         states, att = np.empty((1, N_STATE)), np.empty((1, 3))
         _block(
-            _f64(state), float(xd), float(yd), float(zd), float(dt_s), self._c.arr,
+            x, float(xd), float(yd), float(zd), float(dt_s), self._c.arr,
             self._k.arr, _NO_CENTERS, _NO_RADII, 0.0, _NO_GOAL, 0.0, False, states, att,
         )  # one tick: the loop's kernel with nothing to test
         return VehicleTick(states[0].tolist(), (float(att[0, 0]), float(att[0, 1]), self._k.yaw))
