@@ -286,7 +286,10 @@ def pushed_out(x: float, y: float, z: float, r0: np.ndarray, reach: float):
     itself, unchanged in value."""
     d0, d1, d2 = x - r0[0], y - r0[1], z - r0[2]
     lp = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    scale = max(1.0, reach / max(lp, 1e-9)) if lp > 1e-9 else 1.0
+    if lp >= reach or lp <= 1e-9:
+        # Scale 1 (reach / lp <= 1): no division, the same value as d * 1.0.
+        return r0[0] + d0, r0[1] + d1, r0[2] + d2
+    scale = max(1.0, reach / max(lp, 1e-9))
     return r0[0] + d0 * scale, r0[1] + d1 * scale, r0[2] + d2 * scale
 
 
