@@ -386,3 +386,41 @@ def test_slack_levels_skip_half_only_when_no_slack_fails_too():
     # The encounters exercise every branch of the level logic.
     assert counts.get("half_slack", 0) >= 3 and counts.get("no_slack", 0) >= 3
     assert counts.get("best_exit", 0) >= 3 and counts.get(None, 0) >= 50
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fallback_with_a_turn_model_takes_the_largest_exact_clearance(seed):
+    """No candidate passes, and the fallback may rank them (find_best): the
+    choice is the largest clearance of TurnChecker.clearance (straight, and
+    the turn where the straight check passes), ties to the lowest key, also
+    for candidates that pass straight and fail only on the turn."""
+    from tubeavoid.guidance.selection import first_passing, ranking_keys
+    from tubeavoid.guidance.tube_safe import TurnChecker
+
+    rng = np.random.default_rng(seed)
+    found = 0
+    for _ in range(30):
+        n_obs = int(rng.integers(1, 4))
+        P = rng.uniform([6.0, -6.0, -2.0], [16.0, 6.0, 2.0], (n_obs, 3))
+        V = rng.normal(size=(n_obs, 3))
+        A = np.zeros((n_obs, 3))
+        R = rng.uniform(3.0, 7.0, n_obs)
+        r, v = np.zeros(3), np.array([3.4, 0.0, 0.0])
+        if np.any(np.linalg.norm(P - r, axis=1) <= R):
+            continue
+        cand = rng.uniform([2.0, -15.0, -6.0], [25.0, 15.0, 6.0], (400, 3)).T.copy()
+        keys = ranking_keys(np.linalg.norm(cand - np.array([[30.0], [0.0], [0.0]]), axis=0), 1e-6)
+        chk = TurnChecker(r, cand, P, V, A, R, 3.4, 0.05, None, r_now=r, v_now=v, P_now=P,
+                          V_now=V, accel=0.5, delay=1.0)  # fmt: skip
+        res = first_passing(keys, chk, find_best=True)
+        clear = chk.clearance(np.arange(cand.shape[1]))
+        if res.passed:
+            assert clear[res.index] > 0.0
+            continue
+        straight_only = np.flatnonzero(
+            (super(TurnChecker, chk).clearance(np.arange(cand.shape[1])) > 0.0) & (clear <= 0.0))
+        found += straight_only.size > 0
+        near = np.flatnonzero(clear >= clear.max() - 1e-9)
+        best = int(near[np.argmin(keys[near])])
+        assert res.index == best and res.clearance == clear[best]
+    assert found >= 3  # cases where only the turn rejects some candidates

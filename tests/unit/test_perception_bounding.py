@@ -176,9 +176,8 @@ def test_gram_moments_are_the_sums_of_their_definition():
     sizes = np.array([1, 5, 333, 20000])
     P = rng.normal(size=(int(sizes.sum()), 3)) * 2.0 + np.array([12.0, -3.0, 1.0])
     starts = np.concatenate([[0], np.cumsum(sizes[:-1])])
-    g = np.repeat(np.arange(sizes.size), sizes)
     ref = P[starts]
-    s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts, g)
+    s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts)
     for k, (lo, n) in enumerate(zip(starts, sizes, strict=True)):
         q = P[lo : lo + n] - ref[k]
         b = (q * q).sum(axis=1)
@@ -253,7 +252,7 @@ def _fit_groups_numpy(P, starts, g):
 
     n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
     ref = P[starts]
-    s1, s2, sqb, sb, sbb = b._gram_moments(P, ref, starts, g)
+    s1, s2, sqb, sb, sbb = b._gram_moments(P, ref, starts)
     centroid = ref + s1 / n[:, None]
     M = np.empty((starts.size, 4, 4))
     M[:, :3, :3] = 4.0 * s2

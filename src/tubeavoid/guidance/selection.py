@@ -11,7 +11,8 @@ rounded to a fixed quantum and ties go to the lowest candidate index
 The pruning of Table 1 walks the ranked list and returns the first candidate
 whose flight passes the check. It is done lazily and exactly:
 
-* the keys are ordered a chunk at a time: the smallest eighth of them (an
+* the keys are ordered a chunk at a time: the smallest eighth of them (at
+  least 2048; an
   in-place partition, then numpy's sort of the int64 key values, which end
   in the candidate index), walked, and only if no candidate there passes,
   the next chunk (twice as large), and so on;
@@ -423,11 +424,10 @@ rejection, the full screen (possibly tightened by a stopped exact check), exact.
 
 
 @njit(cache=True)
-def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, torder, thits, tq,
-           turn, tobs, probe):  # fmt: skip
+def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, torder, thits, tq, turn,
+           tobs, probe) -> bool:  # fmt: skip
     """Check candidate ``i``, which the screen passed with bound ``ub`` > 0 (the
-    least screen value over every obstacle): (passes, obstacle to check first
-    in the next exact check).
+    least screen value over every obstacle): whether its flight passes.
 
     The exact straight check, then (with a turn model, ``tobs`` not empty)
     its turning flight (:func:`_turn_one`). With ``probe`` the turn comes
@@ -437,7 +437,10 @@ def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, tord
     survivors pass the straight check in full (every sample) but the turn
     rejects them. The verdict is the same in either order; only a rejection's
     bound may differ (an upper bound <= 0 either way). Its upper bound on the
-    clearance goes to ``bound[i]``, the bound's kind to ``state[i]``."""
+    clearance goes to ``bound[i]``, the bound's kind to ``state[i]``; without
+    ``probe`` (the largest-clearance fallback may rank the rejected
+    candidates) a candidate that passes the straight check gets its turn's
+    exact least clearance, so that an ``_EXACT`` bound is exact."""
     bound[i] = ub
     state[i] = _SCREENED
     has_turn = tobs.shape[0] > 0
@@ -447,20 +450,20 @@ def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, last, tord
         bound[i] = min(ub, c)
         if c <= 0.0:
             _count_hit(j, thits, torder)
-            return False, last
-    cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, last, np.bool_(True))
+            return False
+    cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, np.int64(-1), np.bool_(True))
     bound[i] = min(bound[i], cx)
     if not complete:
-        return False, last
-    state[i] = _EXACT
+        return False
     if not cx > 0.0:
-        return False, last
+        state[i] = _EXACT
+        return False
     if has_turn and not probe:
-        c, _ = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(True), np.bool_(False),
+        c, _ = _turn_one(X[i], Y[i], Z[i], turn, tobs, v_avg, np.bool_(False), np.bool_(False),
                          torder, tq)  # fmt: skip
-        bound[i] = min(bound[i], c)  # a rejection's bound is an upper bound
-        return c > 0.0, last
-    return True, last
+        bound[i] = min(cx, c)
+    state[i] = _EXACT
+    return bound[i] > 0.0
 
 
 @njit(cache=True)
@@ -625,7 +628,6 @@ def _ranked_first_pass(
     alive = np.empty(_BLOCK, dtype=np.int64)
     hits = np.zeros(n_obs, dtype=np.int64)
     order = np.arange(n_obs)
-    last = np.int64(-1)  # not a literal: one compiled _visit
     thits = np.zeros(tobs.shape[0], dtype=np.int64)
     torder = np.arange(tobs.shape[0])
     tq = np.ones(1, dtype=np.int64)
@@ -637,8 +639,8 @@ def _ranked_first_pass(
                                 fl, val, alive, hits, order, record)  # fmt: skip
         for q in range(n_alive):
             m = alive[q]
-            ok, last = _visit(idx[m], fl[5, q], X, Y, Z, r, obs, v_avg, step, source, bound,
-                              state, last, torder, thits, tq, turn, tobs, probe)  # fmt: skip
+            ok = _visit(idx[m], fl[5, q], X, Y, Z, r, obs, v_avg, step, source, bound, state,
+                        torder, thits, tq, turn, tobs, probe)  # fmt: skip
             if ok:
                 return s0 + m, idx[m]
     return -1, -1
@@ -656,9 +658,10 @@ def _block_screen(idx, b, X, Y, Z, r, obs, v_avg, step, source, bound, state, fl
     the one before. The survivors' flights are kept compacted in ``fl``, so
     that each pass is a loop over contiguous arrays, and the compaction is
     branch-free. With ``record``, a rejected candidate's bound (<= 0) goes to
-    ``bound`` with the kind the walk without the cascade gives it:
-    ``_SCREENED`` when its own obstacle rejected it, else ``_PARTIAL`` (a
-    survivor's entries are written too, and overwritten by :func:`_visit`).
+    ``bound`` with its kind: ``_SCREENED`` when its own obstacle rejected
+    it, else ``_PARTIAL`` (a screen stopped at a rejection, completed by
+    :func:`_complete_bounds` if the fallback needs it; a survivor's entries
+    are written too, and overwritten by :func:`_visit`).
     (No division here can be by zero in practice, see :func:`_screen_one`; the
     numpy error model lets the loops vectorise and changes no value.)"""
     n_obs = obs.shape[0]
@@ -753,8 +756,10 @@ class FlightChecker:
     itself; a flight passes iff every sample is farther than r_s from every
     obstacle (the paper rejects on ``distance <= r_s``).
 
-    The check and its screen are compiled (numba, cached) and run candidate
-    by candidate, so that a lazy search stops at the first passing one.
+    The check and its screen are compiled (numba, cached); the selection's
+    walk (:func:`first_passing`) screens blocks of ranked candidates and
+    checks the survivors in rank order, so that it stops at the block of the
+    first passing one.
 
     Parameters
     ----------

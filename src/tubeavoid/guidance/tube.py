@@ -171,7 +171,8 @@ class _Circles:
         self.d1, self.d2 = d1, d2  # scaled to r_s (eq. 10)
 
     def points(self, n_phi: int) -> np.ndarray:
-        """Eq. (10) for every circle, component-major (3, K, n_phi)."""
+        """Eq. (10) for every circle, component-major (3, K, n_phi) (through
+        :meth:`candidates`, which reuses the thread's d_s and key work arrays)."""
         return self.candidates(n_phi, np.zeros(3))[0].reshape(3, -1, n_phi)
 
     def candidates(
@@ -181,7 +182,7 @@ class _Circles:
         owner_ids: np.ndarray | None = None,
         origin: np.ndarray | None = None,
         reach: float = 0.0,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Eq. (10) for every circle and eq. (11) for every candidate, in one
         compiled pass.
 
@@ -212,8 +213,9 @@ class _Circles:
             Obstacle of each candidate.
         keys : ndarray of int64, shape (K * n_phi,)
             :func:`~tubeavoid.guidance.selection.ranking_keys` of ``d_s`` with
-            the quantum :data:`D_S_QUANTUM_M` (written by the same pass); a
-            work array as ``d_s``.
+            the quantum :data:`D_S_QUANTUM_M`: written by the same pass, into
+            a work array as ``d_s`` (for absurd distances, where the quantum
+            is coarsened, a new array from ``ranking_keys``).
         """
         k = self.radii.shape[0]
         n = k * n_phi

@@ -187,8 +187,10 @@ class TurnChecker(FlightChecker):
     fails keeps its straight clearance), so the screening bounds stay upper
     bounds and only the straight check's survivors are flown again. The
     selection's compiled walk (:func:`~tubeavoid.guidance.selection.first_passing`)
-    flies the turn of each candidate the straight check passes, with the same
-    compiled function as :meth:`turn_clearances`.
+    flies the turn of each candidate its screen passes, with the same
+    compiled function as :meth:`turn_clearances`: before the exact straight
+    check (probed obstacle by obstacle), or after it when the
+    largest-clearance fallback may rank the rejected candidates.
 
     Parameters
     ----------

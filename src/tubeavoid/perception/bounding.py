@@ -171,7 +171,7 @@ def _label_order(points: np.ndarray, labels: np.ndarray, n_labels: int):
     return P, starts, g
 
 
-def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray, g: np.ndarray):
+def _gram_moments(P: np.ndarray, ref: np.ndarray, starts: np.ndarray):
     """Moments of each group about its reference point, q = p - ref:
     sums of q, q q^T, q |q|^2, |q|^2 and |q|^4, in one compiled pass
     (:func:`_gram_pass`)."""
@@ -283,7 +283,7 @@ def _kasa_solution(P, g, starts, ref, M_inv, rhs, s1, s2, sqb, sb, sbb, n, valid
     as the numpy formulation forms it, so the result is bit for bit the same.
     numpy's ``einsum`` orders: ``kij,kj->ki`` adds (0 + 2) + (1 + 3);
     ``ki,kij,kj->k`` term after term; ``ki,ki->k`` (0 + 2) + 1 (the rows of
-    s1 and sqb have unit stride on both moment paths)."""
+    s1 and sqb have unit stride)."""
     k_groups = n.size
     center = np.empty((k_groups, 3))
     radius = np.empty(k_groups)
@@ -330,7 +330,7 @@ def _fit_groups(P: np.ndarray, starts: np.ndarray, g: np.ndarray):
     n = np.diff(np.append(starts, P.shape[0])).astype(np.float64)
     # Per-group reference point (its first row) keeps the moments well scaled.
     ref = P[starts]
-    s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts, g)
+    s1, s2, sqb, sb, sbb = _gram_moments(P, ref, starts)
     centroid, M, rhs, scatter = _kasa_system(ref, s1, s2, sqb, sb, n)
     valid = _kasa_guard(n, np.linalg.eigvalsh(scatter), M, rhs)
     valid, center, radius, center_std, dist, rms = _kasa_solution(
