@@ -357,47 +357,31 @@ def _exact_one(o: np.ndarray, w0: float, w1: float, w2: float, vv: float, t_go: 
 
 
 @njit(cache=True)
-def _screen(i: int, X, Y, Z, r, obs, v_avg, step, own: int, first: int, stop: bool):
-    """Screen bound of candidate ``i``: ``(bound, obstacle, complete)``.
-
-    The candidate's own obstacle ``own`` (-1: none) is screened first and its
-    bound returned if it is <= 0 (a rejection); otherwise every obstacle is
-    screened, ``first`` first, and the bound is their least one. With ``stop``
-    the screen ends at the first obstacle with a bound <= 0 (still an upper
-    bound on the clearance, ``complete`` False). ``obstacle`` is the one that
-    gave the returned bound."""
+def _screen(i: int, X, Y, Z, r, obs, v_avg, step, own: int) -> float:
+    """Screen bound of candidate ``i``: the candidate's own obstacle ``own`` (-1:
+    none) is screened first and its bound returned if it is <= 0 (a
+    rejection); otherwise every obstacle is screened, and the bound is their
+    least one."""
     w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
-    best, arg = np.inf, -1
+    best = np.inf
     if own >= 0:
-        best, arg = _screen_one(obs[own], w0, w1, w2, vv, t_go, step), own
+        best = _screen_one(obs[own], w0, w1, w2, vv, t_go, step)
         if best <= 0.0:
-            return best, arg, True
-    n = obs.shape[0]
-    for m in range(-1, n):
-        j = first if m < 0 else m
-        if j < 0 or j == own or (m >= 0 and j == first):
-            continue
-        b = _screen_one(obs[j], w0, w1, w2, vv, t_go, step)
-        if b < best:
-            best, arg = b, j
-        if stop and best <= 0.0:
-            return best, arg, False
-    return best, arg, True
+            return best
+    for j in range(obs.shape[0]):
+        if j != own:
+            best = min(best, _screen_one(obs[j], w0, w1, w2, vv, t_go, step))
+    return best
 
 
 @njit(cache=True)
-def _exact(i: int, X, Y, Z, r, obs, v_avg, step, first: int, stop: bool):
+def _exact(i: int, X, Y, Z, r, obs, v_avg, step, stop: bool):
     """Exact clearance of candidate ``i`` over every obstacle and sample:
     ``(clearance, complete)``. With ``stop`` it ends at the first sample within
-    an r_s (obstacle ``first`` checked first), returning an upper bound <= 0
-    with ``complete`` False."""
+    an r_s, returning an upper bound <= 0 with ``complete`` False."""
     w0, w1, w2, vv, t_go = _flight(X[i], Y[i], Z[i], r, v_avg)
     best = np.inf
-    n = obs.shape[0]
-    for m in range(-1, n):
-        j = first if m < 0 else m
-        if j < 0 or (m >= 0 and j == first):
-            continue
+    for j in range(obs.shape[0]):
         best = min(best, _exact_one(obs[j], w0, w1, w2, vv, t_go, step, stop))
         if stop and best <= 0.0:
             return best, False
@@ -410,11 +394,10 @@ def _evaluate(idx, X, Y, Z, r, obs, v_avg, step, source, exact: bool) -> np.ndar
     for m in range(idx.size):
         i = idx[m]
         if exact:
-            out[m] = _exact(i, X, Y, Z, r, obs, v_avg, step, np.int64(-1), np.bool_(False))[0]
+            out[m] = _exact(i, X, Y, Z, r, obs, v_avg, step, np.bool_(False))[0]
         else:
             own = source[i] if source.size else np.int64(-1)
-            out[m] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, np.int64(-1),
-                             np.bool_(False))[0]  # fmt: skip
+            out[m] = _screen(i, X, Y, Z, r, obs, v_avg, step, own)
     return out
 
 
@@ -451,7 +434,7 @@ def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, torder, th
         if c <= 0.0:
             _count_hit(j, thits, torder)
             return False
-    cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, np.int64(-1), np.bool_(True))
+    cx, complete = _exact(i, X, Y, Z, r, obs, v_avg, step, np.bool_(True))
     bound[i] = min(bound[i], cx)
     if not complete:
         return False
@@ -468,16 +451,24 @@ def _visit(i, ub, X, Y, Z, r, obs, v_avg, step, source, bound, state, torder, th
 
 @njit(cache=True)
 def _count_hit(j, hits, order) -> None:
-    """One more rejection by obstacle ``j``: ``hits[j] += 1``, and ``j`` moves up
-    ``order`` (kept in decreasing ``hits``, ties in their previous order)."""
+    """One more rejection by obstacle ``j``: ``hits[j] += 1``, ``order`` kept in
+    decreasing ``hits`` (:func:`_by_hits`)."""
     hits[j] += 1
-    c = 0
-    while order[c] != j:
-        c += 1
-    while c > 0 and hits[order[c - 1]] < hits[j]:
-        order[c] = order[c - 1]
-        c -= 1
-    order[c] = j
+    _by_hits(order, hits)
+
+
+@njit(cache=True)
+def _by_hits(order, hits) -> None:
+    """Sort ``order`` (obstacle indices) by decreasing ``hits``, in place; a
+    stable insertion sort (ties keep their previous order), cheap for the few
+    obstacles of a decision and for an order that is already nearly sorted."""
+    for a in range(1, order.size):
+        j = order[a]
+        c = a
+        while c > 0 and hits[order[c - 1]] < hits[j]:
+            order[c] = order[c - 1]
+            c -= 1
+        order[c] = j
 
 
 @njit(cache=True, error_model="numpy")
@@ -671,14 +662,7 @@ def _block_screen(idx, b, X, Y, Z, r, obs, v_avg, step, source, bound, state, fl
         fl[0, m], fl[1, m], fl[2, m], fl[3, m], fl[4, m] = w0, w1, w2, vv, t_go
         fl[5, m] = np.inf
         alive[m] = m
-    # Obstacles by decreasing rejection count so far (insertion sort, stable).
-    for a in range(1, n_obs):
-        j = order[a]
-        c = a
-        while c > 0 and hits[order[c - 1]] < hits[j]:
-            order[c] = order[c - 1]
-            c -= 1
-        order[c] = j
+    _by_hits(order, hits)  # the obstacle that rejected most so far first
     single = n_obs == 1
     n_alive = b
     for a in range(n_obs):
@@ -717,8 +701,7 @@ def _complete_bounds(X, Y, Z, r, obs, v_avg, step, source, bound, state) -> None
     for i in range(bound.size):
         if state[i] == _PARTIAL:
             own = source[i] if source.size else np.int64(-1)
-            bound[i] = _screen(i, X, Y, Z, r, obs, v_avg, step, own, np.int64(-1),
-                               np.bool_(False))[0]  # fmt: skip
+            bound[i] = _screen(i, X, Y, Z, r, obs, v_avg, step, own)
             state[i] = _SCREENED
 
 
@@ -733,7 +716,7 @@ def _best_clearance(order, keys, X, Y, Z, r, obs, v_avg, step, bound, state, tie
         if bound[i] < top - tie:
             break
         if state[i] != _EXACT:
-            bound[i] = _exact(i, X, Y, Z, r, obs, v_avg, step, np.int64(-1), np.bool_(False))[0]
+            bound[i] = _exact(i, X, Y, Z, r, obs, v_avg, step, np.bool_(False))[0]
             state[i] = _EXACT
         top = max(top, bound[i])
         n_seen = m + 1

@@ -291,7 +291,7 @@ def pushed_out(x: float, y: float, z: float, r0: np.ndarray, reach: float):
     if lp >= reach or lp <= 1e-9:
         # Scale 1 (reach / lp <= 1): no division, the same value as d * 1.0.
         return r0[0] + d0, r0[1] + d1, r0[2] + d2
-    scale = max(1.0, reach / max(lp, 1e-9))
+    scale = max(1.0, reach / lp)
     return r0[0] + d0 * scale, r0[1] + d1 * scale, r0[2] + d2 * scale
 
 
@@ -319,6 +319,15 @@ def _circles(r, P, V, A, R, t1, params: TubeParams) -> _Circles:
         k_max, float(params.tube_step), float(params.min_obstacle_speed),
     )  # fmt: skip
     return _Circles(*out)
+
+
+@njit(cache=True, inline="always")
+def _unit_or(x: float, y: float, z: float, fx: float, fy: float, fz: float):
+    """Unit vector of ``(x, y, z)``, or ``(fx, fy, fz)`` if its norm is <= 1e-9."""
+    norm = math.sqrt(x * x + y * y + z * z)
+    if norm > 1e-9:
+        return x / norm, y / norm, z / norm
+    return fx, fy, fz
 
 
 @njit(cache=True)
@@ -357,26 +366,14 @@ def _circle_pass(r, P, V, A, R, t1, k_max, t_p, min_speed):
             ux, uy, uz = vx + t * ax, vy + t * ay, vz + t * az  # eq. (7)
             speed = math.sqrt(ux * ux + uy * uy + uz * uz)
             slow = speed < min_speed
+            lx, ly, lz = r[0] - x, r[1] - y, r[2] - z  # line of sight to the UAV
             if slow:
-                # Line of sight from the predicted centre to the UAV (up if none).
-                lx, ly, lz = r[0] - x, r[1] - y, r[2] - z
-                norm = math.sqrt(lx * lx + ly * ly + lz * lz)
-                if norm > 1e-9:
-                    d = max(norm, 1e-300)
-                    nx, ny, nz = lx / d, ly / d, lz / d
-                else:
-                    nx, ny, nz = 0.0, 0.0, -1.0
+                nx, ny, nz = _unit_or(lx, ly, lz, 0.0, 0.0, -1.0)  # up if there is none
             else:
                 nx, ny, nz = ux / speed, uy / speed, uz / speed
             if c == 0:
                 # Nominal circle: eqs. (5)-(9). A coincides with B': take eta = 0.
-                lx, ly, lz = r[0] - x, r[1] - y, r[2] - z
-                ll = math.sqrt(lx * lx + ly * ly + lz * lz)
-                if ll > 1e-9:
-                    d = max(ll, 1e-300)
-                    rax, ray, raz = lx / d, ly / d, lz / d  # eq. (5)
-                else:
-                    rax, ray, raz = nx, ny, nz
+                rax, ray, raz = _unit_or(lx, ly, lz, nx, ny, nz)  # eq. (5)
                 ce = min(max(rax * nx + ray * ny + raz * nz, -1.0), 1.0)  # eq. (6)
                 off = R[j] * ce
                 x, y, z = x + off * nx, y + off * ny, z + off * nz  # eqs. (8)-(9)
