@@ -34,7 +34,7 @@ from tubeavoid.guidance.registry import ALGORITHMS, DEFAULT_ALGORITHM
 from tubeavoid.scenario import Scenario
 from tubeavoid.sim.result import RunResult
 from tubeavoid.types import GuidanceDecision, Scan
-from tubeavoid.vehicle.model import Hexacopter
+from tubeavoid.vehicle.model import Hexacopter, sphere_gap
 from tubeavoid.world.lidar import lidar_scan
 from tubeavoid.world.static import any_moving, static_separation, statics_at
 
@@ -127,7 +127,6 @@ def simulate(
     # Obstacle truth does not depend on the vehicle: computed a block of ticks
     # at a time, so memory follows the simulated time, not duration_s.
     truth = _Truth(obstacles, dt, n_ticks)
-    radii_l = radii.tolist()
     gx, gy, gz = goal.tolist()
     body_r, goal_tol = veh.body_radius_m, sim.goal_tolerance_m
     if seed is None and (noisy or faults.scan_dropout_prob > 0 or faults.clutter_points > 0):
@@ -160,9 +159,10 @@ def simulate(
     # Every pass is one sensor tick k (a multiple of ``every``) and the ticks
     # up to the next one: the setpoint changes only at sensor ticks, so the
     # vehicle flies the block in one compiled call, which also makes the
-    # sphere and goal tests of the ticks in between (in the same arithmetic
-    # as below, stopping at the first event); the static world is tested per
-    # tick here. Each tick k is tested in the order: spheres, statics, goal.
+    # sphere and goal tests of the ticks in between (with the sphere test of
+    # the sensor tick, sphere_gap, stopping at the first event); the static
+    # world is tested per tick here. Each tick k is tested in the order:
+    # spheres, statics, goal.
     while True:
         t = k * dt
         px, py, pz = float(xa[0]), float(xa[1]), float(xa[2])
@@ -170,19 +170,7 @@ def simulate(
             statics_t = statics_at(statics, t)
 
         if n_obs:
-            if n_obs <= _FEW_OBSTACLES:
-                sep_min = min(
-                    math.sqrt(
-                        (cx - px) * (cx - px) + (cy - py) * (cy - py) + (cz - pz) * (cz - pz)
-                    )
-                    - rad
-                    for (cx, cy, cz), rad in zip(truth.centers(k).tolist(), radii_l, strict=True)
-                )
-            else:
-                c = truth.centers(k)
-                dx, dy, dz = c[:, 0] - px, c[:, 1] - py, c[:, 2] - pz
-                sep_min = float(np.min(np.sqrt(dx * dx + dy * dy + dz * dz) - radii))
-            if sep_min < body_r:
+            if sphere_gap(px, py, pz, truth.centers(k), radii, nan_min) < body_r:
                 outcome, t_collision = "collision", t
                 desired_rows.append(desired)
                 att_blocks.append(att_last)
@@ -358,11 +346,10 @@ threatening obstacle; 400 rows of 3 floats, an index and a flag: 13 kB a
 decision, and a replay draws at most 400)."""
 
 _FEW_OBSTACLES = 16
-"""Up to this many obstacles the collision test of a sensor tick runs on
-floats, above it on arrays (10,000 far obstacles: about 0.1 ms a tick instead
-of 3 ms); the compiled test of the ticks in between takes the smallest
-separation as Python's ``min`` does up to this many, as ``np.min`` above (they
-differ only with a NaN separation)."""
+"""Up to this many obstacles the collision test (:func:`~tubeavoid.vehicle.model.sphere_gap`,
+compiled, at every tick) takes the smallest separation as Python's ``min``
+does, above it as ``np.min`` does (they differ only with a NaN separation):
+the loop's float and array tests of the version before it was compiled."""
 
 _TRUTH_BLOCK_TICKS = 1000
 """Ticks of obstacle truth computed at once (5 s at 200 Hz)."""

@@ -185,6 +185,26 @@ _NO_GOAL = np.zeros(3)
 
 
 @njit(cache=True)
+def sphere_gap(px: float, py: float, pz: float, centers: np.ndarray, radii: np.ndarray,
+               nan_min: bool) -> float:  # fmt: skip
+    """Least separation (m) of the point ``(px, py, pz)`` (NED, m) from the spheres
+    ``centers`` (m, 3) and ``radii`` (m,), m >= 1: the first of the least
+    (Python's ``min``), or with ``nan_min`` NaN as soon as one is NaN (numpy's
+    ``min``); the simulation loop's collision test, at every tick."""
+    sep_min = 0.0
+    for j in range(radii.shape[0]):
+        dx, dy, dz = centers[j, 0] - px, centers[j, 1] - py, centers[j, 2] - pz
+        sep = math.sqrt(dx * dx + dy * dy + dz * dz) - radii[j]
+        if j == 0 or sep < sep_min:
+            sep_min = sep
+        elif nan_min and sep != sep:
+            sep_min = sep
+        if nan_min and sep_min != sep_min:
+            break
+    return sep_min
+
+
+@njit(cache=True)
 def _block(
     x: np.ndarray, xd: float, yd: float, zd: float, dt: float, c: np.ndarray, k: np.ndarray,
     centers: np.ndarray, radii: np.ndarray, body_r: float, goal: np.ndarray, goal_tol: float,
@@ -201,20 +221,8 @@ def _block(
         if i > 0:
             s = states[i - 1]
             px, py, pz = s[0], s[1], s[2]
-            if m > 0:
-                cen = centers[i - 1]
-                sep_min = 0.0
-                for j in range(m):
-                    dx, dy, dz = cen[j, 0] - px, cen[j, 1] - py, cen[j, 2] - pz
-                    sep = math.sqrt(dx * dx + dy * dy + dz * dz) - radii[j]
-                    if j == 0 or sep < sep_min:
-                        sep_min = sep
-                    elif nan_min and sep != sep:
-                        sep_min = sep
-                    if nan_min and sep_min != sep_min:
-                        break
-                if sep_min < body_r:
-                    return i, 1
+            if m > 0 and sphere_gap(px, py, pz, centers[i - 1], radii, nan_min) < body_r:
+                return i, 1
             ex, ey, ez = gx - px, gy - py, gz - pz
             if math.sqrt(ex * ex + ey * ey + ez * ez) <= goal_tol:
                 return i, 2
