@@ -36,6 +36,11 @@ def _reproduction_unit(task: str) -> str:
     return "fig" if task == "figures" else "sim s"
 
 
+_WARMUP_WAIT_S = 300.0
+"""Longest wait for the warm-up process's compilation on a fresh install, s
+(it takes about 10 s on a 2-core laptop-class machine; past this the job
+compiles what is still missing itself)."""
+
 QUIET = click.option("--quiet", "-q", is_flag=True,
                      help="No progress on stderr (bars on a terminal, else a line every few "
                      "seconds).")
@@ -140,11 +145,18 @@ def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
             raise UserError(f"--duration: {exc}") from None
     out_dir = make_out_dir(out)
     from tubeavoid.reproduce.specs import RUN_SPECS
-    from tubeavoid.warmup import start_warmup
+    from tubeavoid.warmup import start_warmup, warm_front_kernels
 
-    # On a fresh install, compile the guidance and tracking kernels on the
-    # second core while the first flight compiles perception (tubeavoid.warmup).
-    start_warmup(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)))
+    # On a fresh install, the guidance and tracking kernels compile on the
+    # second core while this process compiles perception and the vehicle;
+    # it then waits for them instead of compiling them a second time
+    # (tubeavoid.warmup). From the cache, nothing waits.
+    proc = start_warmup(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)), vehicle=False)
+    if warm_front_kernels() and proc is not None:
+        if not quiet:
+            click.echo("tubeavoid: first run: numba compiles the kernels once and caches them",
+                       err=True)
+        proc.join(timeout=_WARMUP_WAIT_S)
     with Progress(_reproduction_unit, quiet=quiet) as progress:
         report = run_reproduction(out_dir, duration_s=duration, log=click.echo,
                                   progress=progress)

@@ -12,14 +12,16 @@ use (a fraction of a second).
   (the guidance laws, then an :class:`~tubeavoid.avoider.Avoider` on a few
   simulated scans), so they compile exactly the signatures a flight uses.
 * :func:`start_warmup` runs it in a second process, guidance first, the
-  simulator's vehicle kernels last. A single-threaded job on a fresh install
-  (``tubeavoid demo``) compiles the vehicle kernels for its first tick and
-  the perception kernels for its first scan meanwhile, and finds the
-  guidance and tracking kernels in the cache when it reaches them: the
-  compilations overlap on two cores. If the job gets there first it compiles them itself,
-  as without the warm-up; the results are the same either way (numba writes
-  a cache entry atomically, and a kernel's machine code does not depend on
-  which process compiled it).
+  simulator's vehicle kernels last.
+* :func:`warm_front_kernels` compiles, in the calling process, the kernels a
+  flight reaches first: the LiDAR cast, ground segmentation, clustering, the
+  sphere fits and the vehicle. ``tubeavoid demo`` starts the warm-up process
+  (guidance and tracking, without the vehicle), calls this, and when it
+  compiled anything (a fresh install) waits for the warm-up process before
+  flying: the two halves compile on two cores, each kernel once. A kernel
+  that both processes reach is compiled twice, with the same result (numba
+  writes a cache entry atomically, and a kernel's machine code does not
+  depend on which process compiled it).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["start_warmup", "warm_kernels"]
+__all__ = ["start_warmup", "warm_front_kernels", "warm_kernels"]
 
 
 def warm_kernels(
@@ -80,11 +82,22 @@ def warm_kernels(
         decision = guide(r, v, goal, threats)
         if decision.candidate_verdict is not None and decision.candidates is not None:
             decision.candidate_verdict(np.arange(min(8, decision.candidates.shape[0])))
-    # 2. The pipeline: two spheres closing on the vehicle for 1.5 s, seen by
+    # 2. Association's reach test and shared-cluster split, which the scans
+    # below do not reach (they need converged tracks touching a cluster):
+    # one cluster spanning two converged tracks' spheres, with a far tail.
+    from tubeavoid.tracking.association import associate
+
+    dirs = np.random.default_rng(0).normal(size=(120, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    cluster = np.vstack([dirs[:60], dirs[60:] + [2.5, 0.0, 0.0], [[6.0, 0.0, 0.0]]])
+    now = np.array([[0.0, 0.0, 0.0], [2.5, 0.0, 0.0]])
+    samples = now[:, None, :] + np.linspace(-0.5, 0.0, 5)[None, :, None] * [1.0, 0.0, 0.0]
+    centre = cluster.mean(axis=0)
+    associate(samples, np.ones(2), now, np.ones(2, dtype=bool), [cluster], centre[None, :],
+              np.array([np.linalg.norm(cluster - centre, axis=1).max()]), 0.4, 2.0)
+    # 3. The pipeline: two spheres closing on the vehicle for 1.5 s, seen by
     # the LiDAR, so that ground segmentation, clustering, the sphere fits,
     # association, the Kalman filters and guidance run on real-looking scans.
-    # (Association's reach test and shared-cluster split need converged tracks
-    # touching a cluster; they are not reached here and compile on first use.)
     lidar = LidarParams()
     centres0 = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
     vel = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
@@ -97,7 +110,7 @@ def warm_kernels(
             scan = lidar_scan(pos, centres0 + vel * t, radii, lidar, time_s=t)
             av.step(t, scan.points, pos, v, goal, pos)
     if scenes:
-        # 3. A scene: the ground 4 m below and a lorry driving at the vehicle
+        # 4. A scene: the ground 4 m below and a lorry driving at the vehicle
         # (structure whose motion is registered from the seventh scan on).
         from tubeavoid.world import Box, GroundPlane
 
@@ -110,18 +123,98 @@ def warm_kernels(
                               statics=[ground, lorry.at(t)])
             av.step(t, scan.points, np.zeros(3), np.zeros(3), goal, np.zeros(3))
     if vehicle:
-        # 4. The simulator's vehicle: the loop's own call, with a flight's
+        # 5. The simulator's vehicle: the loop's own call, with a flight's
         # argument types. Last: a simulation needs it at its first tick, so
         # a job that simulates compiles it itself before this process gets
         # here (which then only loads it), and this process's core goes to
         # the kernels the job needs later.
-        from tubeavoid.scenario import scenario_from_dict
-        from tubeavoid.sim import simulate
-
-        free = {"name": "warmup", "duration_s": 0.1,
-                "uav": {"position": [0.0, 0.0, 0.0], "goal": [30.0, 0.0, 0.0]}}
-        simulate(scenario_from_dict(free), "none", perception=False)
+        _fly_free()
     return time.perf_counter() - t0
+
+
+_FRONT_MODULES = (
+    "tubeavoid.world.lidar", "tubeavoid.perception.ground", "tubeavoid.perception.numpy_order",
+    "tubeavoid.perception.clustering", "tubeavoid.perception.bounding",
+    "tubeavoid.vehicle.control", "tubeavoid.vehicle.dynamics", "tubeavoid.vehicle.model",
+)
+"""Modules of the kernels :func:`warm_front_kernels` reaches."""
+
+
+def warm_front_kernels(vehicle: bool = True) -> int:
+    """Compile (or load) the kernels a simulated flight reaches first, in order.
+
+    The LiDAR's sphere cast, ground segmentation, clustering and the sphere
+    fits, on three scans of two spheres 12-16 m ahead (``perceive_scene``
+    with the default parameters, as :class:`~tubeavoid.avoider.Avoider` calls
+    it; the last scan also with a rim fragment and a block that no sphere
+    fits, for the fits' fallbacks and the structure test), then the
+    vehicle's controller, RK4 tick and block of ticks (a 0.1 s obstacle-free
+    simulation). With :func:`start_warmup` compiling guidance
+    and tracking on the other core, a job that calls this first and then
+    waits for the warm-up process (when this compiled anything) finds every
+    kernel of its first scan in the cache: no kernel is compiled twice.
+
+    Parameters
+    ----------
+    vehicle : bool
+        Also the simulator's vehicle kernels (about 2.5 s on a cold cache).
+
+    Returns
+    -------
+    int
+        Number of kernel signatures compiled here: 0 when everything came
+        from numba's cache.
+    """
+    import importlib
+
+    from tubeavoid.params import (
+        GroundSegmentationParams,
+        LidarParams,
+        StructureParams,
+        TrackingParams,
+    )
+    from tubeavoid.perception.pipeline import perceive_scene
+    from tubeavoid.world import lidar_scan
+
+    lidar = LidarParams()
+    centres0 = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
+    vel = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
+    radii = np.array([1.5, 1.0])
+    v = np.array([3.4, 0.0, 0.0])
+    # Four returns on the far rim of the first sphere, apart from its cap: a
+    # fragment too small to fit (the centroid fallback) on a fitted shell
+    # (the rim-fragment test).
+    u = np.array([[0.0, 1.0, 0.1], [0.05, 1.0, 0.0], [0.0, 1.0, -0.1], [-0.05, 1.0, 0.05]])
+    rim = centres0[0] + radii[0] * u / np.linalg.norm(u, axis=1, keepdims=True)
+    # And a 2 m block of scattered returns (no sphere fits it, too large for
+    # a part, not thin: the structure test turns it down).
+    block = np.random.default_rng(0).uniform(-1.0, 1.0, (200, 3)) + [8.0, 8.0, 0.0]
+    for k in range(3):
+        t = 0.05 * k
+        scan = lidar_scan(v * t, centres0 + vel * t, radii, lidar, time_s=t)
+        pts = np.vstack([scan.points, rim + vel[0] * t, block]) if k == 2 else scan.points
+        perceive_scene(pts, TrackingParams(), v * t, GroundSegmentationParams(),
+                       StructureParams())
+    if vehicle:
+        _fly_free()
+    compiled = 0
+    for name in _FRONT_MODULES:
+        for obj in vars(importlib.import_module(name)).values():
+            stats = getattr(obj, "stats", None)
+            if stats is not None and hasattr(stats, "cache_misses"):
+                compiled += sum(stats.cache_misses.values())
+    return compiled
+
+
+def _fly_free() -> None:
+    """The loop's own vehicle call, with a flight's argument types: a 0.1 s
+    obstacle-free simulation without perception."""
+    from tubeavoid.scenario import scenario_from_dict
+    from tubeavoid.sim import simulate
+
+    free = {"name": "warmup", "duration_s": 0.1,
+            "uav": {"position": [0.0, 0.0, 0.0], "goal": [30.0, 0.0, 0.0]}}
+    simulate(scenario_from_dict(free), "none", perception=False)
 
 
 def _warm(algorithms: tuple[str, ...], scenes: bool, vehicle: bool) -> None:

@@ -137,3 +137,22 @@ def test_index_links_a_replay_per_run_the_table_and_every_figure(report):
         assert f'href="{scen}-{alg}.npz"' in html
     for name in EXPECTED_FIGURES:
         assert f'href="{name}"' in html
+
+
+def test_figures_drawn_in_worker_processes_equal_those_drawn_here(report, tmp_path):
+    import dataclasses
+
+    from tubeavoid.reproduce.facts import Facts
+    from tubeavoid.reproduce.figures import _sim_figures
+    from tubeavoid.scenario import load_scenario
+
+    rep, out, _ = report  # drawn by make_figures' default: two forked workers on Linux
+    base = {name: load_scenario(name) for name in ("sim1", "sim2")}
+    scenarios = {run: dataclasses.replace(base[scen], duration_s=6.0)
+                 for run, scen, _ in RUN_SPECS}
+    facts = {run: Facts(run, r, scenarios[run], base[run.split("_")[0]].duration_s)
+             for run, r in rep.runs.items()}
+    specs = _sim_figures("sim1", rep.runs, scenarios, facts)
+    for name, _, _, render in (specs[0], specs[-1]):  # 3-D trajectory, cone candidates
+        mine = render(tmp_path / name)
+        assert mine.read_bytes() == (out / name).read_bytes(), name

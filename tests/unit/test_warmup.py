@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from tubeavoid.warmup import start_warmup, warm_kernels
@@ -10,7 +12,7 @@ from tubeavoid.warmup import start_warmup, warm_kernels
 def test_warm_kernels_reaches_the_guidance_and_pipeline_kernels():
     from tubeavoid.guidance import selection
     from tubeavoid.perception import bounding, clustering
-    from tubeavoid.tracking import structure
+    from tubeavoid.tracking import association, structure
     from tubeavoid.vehicle import model
 
     seconds = warm_kernels(("tube", "cone", "none"))
@@ -19,7 +21,8 @@ def test_warm_kernels_reaches_the_guidance_and_pipeline_kernels():
     for dispatcher in (selection._ranked_first_pass, selection._evaluate,
                        clustering._single_linkage, bounding._label_order,
                        structure._depth_image, structure._free_count,
-                       model._block):
+                       association._within_reach_kernel, association._nearest_surface,
+                       association._rows_by_owner, model._block):
         assert dispatcher.signatures, dispatcher.py_func.__name__
 
 
@@ -28,3 +31,41 @@ def test_start_warmup_runs_to_completion_in_a_second_process():
     assert proc is not None and proc.daemon
     proc.join(timeout=300)
     assert proc.exitcode == 0
+
+
+def _front_signatures() -> dict[str, tuple]:
+    import importlib
+
+    from tubeavoid.warmup import _FRONT_MODULES
+
+    out = {}
+    for name in _FRONT_MODULES:
+        for attr, obj in vars(importlib.import_module(name)).items():
+            if hasattr(obj, "signatures") and hasattr(obj, "stats"):
+                out[f"{name}.{attr}"] = tuple(obj.signatures)
+    return out
+
+
+def test_front_kernels_are_the_types_a_flight_uses():
+    from tubeavoid.scenario import load_scenario
+    from tubeavoid.sim import simulate
+    from tubeavoid.warmup import warm_front_kernels
+
+    first = warm_front_kernels()
+    before = _front_signatures()
+    # The LiDAR cast, ground, clustering, the fits and the vehicle block each
+    # got a signature...
+    for key in ("tubeavoid.world.lidar._cast_block", "tubeavoid.perception.clustering."
+                "_single_linkage", "tubeavoid.perception.bounding._label_order",
+                "tubeavoid.vehicle.model._block"):
+        assert before[key], key
+    # ...and a second call compiles nothing: the count is of this process's
+    # compilations, which the first call made or loaded.
+    assert warm_front_kernels() == first
+    # A flight (Sim II, tube, 3 s) needs no other signature of them: the
+    # warm-up compiled exactly a flight's argument types.
+    scen = dataclasses.replace(load_scenario("sim2"), duration_s=3.0)
+    simulate(scen, "tube")
+    after = _front_signatures()
+    grown = {k: after[k] for k in before if after[k] != before[k] and before[k]}
+    assert not grown, grown

@@ -241,7 +241,10 @@ def _compress_axis(idx: np.ndarray) -> int:
     largest new index. Differences below 3 are kept, larger ones stay >= 3."""
     # The radix sort already compiled for the cell keys (numba's own argsort
     # would add seconds of first-run compilation for a rare path).
-    o, _ = _radix_order(idx, idx.max() + 1)
+    top = 0
+    for t in range(idx.size):
+        top = max(top, idx[t])
+    o, _ = _radix_order(idx, top + 1)
     prev = idx[o[0]]
     cur = 0
     for t in range(o.size):
@@ -298,9 +301,16 @@ def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
     side = 0.5 * cutoff * (1.0 + _CELL_SLACK)
     lo = np.empty(3)
     hi = np.empty(3)
+    # Plain loops, not the arrays' min/max: numba compiles its reductions on
+    # first use (about a second of a fresh install's first run).
     for ax in range(3):
-        lo[ax] = p[:, ax].min()
-        hi[ax] = p[:, ax].max()
+        lo[ax] = p[0, ax]
+        hi[ax] = p[0, ax]
+    for i in range(1, n):
+        for ax in range(3):
+            v = p[i, ax]
+            lo[ax] = min(lo[ax], v)
+            hi[ax] = max(hi[ax], v)
 
     # 1. Fine cell indices per axis; coarse cells are 2 x 2 x 2 fine cells,
     # padded by one coarse cell so that no neighbour offset wraps.

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import multiprocessing
+import os
+import sys
+from collections.abc import Callable, Iterator
 from functools import partial
 from pathlib import Path
 
@@ -173,21 +176,58 @@ def make_figures(
     scenarios: dict[str, Scenario],
     facts: dict[str, Facts],
     progress: ProgressFn | None = None,
+    workers: int | None = None,
 ) -> list[FigureInfo]:
     """Draw every figure of the runs into ``out_dir``.
 
     ``progress("figures", done, total)`` is called before the first and after
-    each figure.
+    each figure. ``workers`` processes draw them (default: 2, or 1 on a
+    single core; forked, on Linux only, so that the figures' closures need no
+    pickling; elsewhere, and with ``workers=1``, in this process). The files
+    are the same either way.
     """
     specs = []
     for sim in ("sim1", "sim2"):
         if f"{sim}_tube" in runs:
             specs += _sim_figures(sim, runs, scenarios, facts)
+    if workers is None:
+        workers = min(_FIGURE_WORKERS, os.cpu_count() or 1)
     infos = []
     if progress is not None:
         progress(FIGURES_TASK, 0, len(specs))
-    for name, desc, paper_fig, render in specs:
-        infos.append(FigureInfo(Path(render(out_dir / name)), desc, paper_fig))
+    for path, (_, desc, paper_fig, _render) in zip(
+        _render_all(specs, out_dir, workers), specs, strict=True
+    ):
+        infos.append(FigureInfo(path, desc, paper_fig))
         if progress is not None:
             progress(FIGURES_TASK, len(infos), len(specs))
     return infos
+
+
+_FIGURE_WORKERS = 2
+"""Default figure processes: the 21 figures of the demo take 5 s in one
+process (matplotlib, 0.1-0.6 s each) and 2.6-3 s in two."""
+
+_PENDING: list = []
+"""The figure specs a forked worker draws from (inherited, not pickled)."""
+
+
+def _render_spec(args: tuple[int, Path]) -> Path:
+    """Draw figure ``i`` of :data:`_PENDING` (in a forked worker)."""
+    i, out_dir = args
+    name, _, _, render = _PENDING[i]
+    return Path(render(out_dir / name))
+
+
+def _render_all(specs: list, out_dir: Path, workers: int) -> Iterator[Path]:
+    """Paths of the drawn figures, in the order of ``specs``, as they finish."""
+    if workers <= 1 or len(specs) <= 1 or sys.platform != "linux":
+        for name, _, _, render in specs:
+            yield Path(render(out_dir / name))
+        return
+    _PENDING[:] = specs
+    try:
+        with multiprocessing.get_context("fork").Pool(min(workers, len(specs))) as pool:
+            yield from pool.imap(_render_spec, [(i, out_dir) for i in range(len(specs))])
+    finally:
+        _PENDING.clear()
