@@ -69,9 +69,15 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--only", default=None,
+                    help="Variant labels to fly, separated by ';' (default: every row).")
     args = ap.parse_args()
+    labels = list(VARIANTS) if args.only is None else [x.strip() for x in args.only.split(";")]
+    unknown = [x for x in labels if x not in VARIANTS]
+    if unknown:
+        ap.error(f"--only: unknown variant(s) {unknown}; known: {list(VARIANTS)}")
     encounters = generate_encounters(args.n, args.seed)
-    tasks = [(e, label) for e in encounters for label in VARIANTS]
+    tasks = [(e, label) for e in encounters for label in labels]
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(args.workers) as pool:
         rows = pool.map(_run, tasks, chunksize=1)
@@ -81,7 +87,7 @@ def main() -> None:
           "min sep median / 5th pct (m) | goal reached | time overhead median (s) | "
           "CPU per run (s) |")
     print("|---|---|---|---|---|---|---|")
-    for label in VARIANTS:
+    for label in labels:
         own = [r for r in rows if r[0] == label]
         coll = sum(r[3] == "collision" for r in own)
         below = sum(r[4] < 2.0 for r in own if not r[2])

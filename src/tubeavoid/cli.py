@@ -152,10 +152,12 @@ def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
     # it then waits for them instead of compiling them a second time
     # (tubeavoid.warmup). From the cache, nothing waits.
     proc = start_warmup(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)), vehicle=False)
-    if warm_front_kernels() and proc is not None:
+    def notice() -> None:
         if not quiet:
-            click.echo("tubeavoid: first run: numba compiles the kernels once and caches them",
-                       err=True)
+            click.echo("tubeavoid: first run: numba compiles the kernels once and caches "
+                       "them (some 15 s)", err=True)
+
+    if warm_front_kernels(on_compile=notice) and proc is not None:
         proc.join(timeout=_WARMUP_WAIT_S)
     with Progress(_reproduction_unit, quiet=quiet) as progress:
         report = run_reproduction(out_dir, duration_s=duration, log=click.echo,

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import multiprocessing
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -140,7 +140,9 @@ _FRONT_MODULES = (
 """Modules of the kernels :func:`warm_front_kernels` reaches."""
 
 
-def warm_front_kernels(vehicle: bool = True) -> int:
+def warm_front_kernels(
+    vehicle: bool = True, on_compile: Callable[[], None] | None = None
+) -> int:
     """Compile (or load) the kernels a simulated flight reaches first, in order.
 
     The LiDAR's sphere cast, ground segmentation, clustering and the sphere
@@ -149,15 +151,19 @@ def warm_front_kernels(vehicle: bool = True) -> int:
     it; the last scan also with a rim fragment and a block that no sphere
     fits, for the fits' fallbacks and the structure test), then the
     vehicle's controller, RK4 tick and block of ticks (a 0.1 s obstacle-free
-    simulation). With :func:`start_warmup` compiling guidance
-    and tracking on the other core, a job that calls this first and then
-    waits for the warm-up process (when this compiled anything) finds every
-    kernel of its first scan in the cache: no kernel is compiled twice.
+    simulation). With :func:`start_warmup` compiling guidance and tracking
+    on the other core, a job that calls this first and then waits for the
+    warm-up process (when this compiled anything) finds every kernel of its
+    flights in the cache.
 
     Parameters
     ----------
     vehicle : bool
         Also the simulator's vehicle kernels (about 2.5 s on a cold cache).
+    on_compile : callable, optional
+        Called once, right after the LiDAR's cast, if that was compiled
+        rather than loaded (a fresh cache: the rest takes seconds), so that
+        a job can say so.
 
     Returns
     -------
@@ -165,8 +171,6 @@ def warm_front_kernels(vehicle: bool = True) -> int:
         Number of kernel signatures compiled here: 0 when everything came
         from numba's cache.
     """
-    import importlib
-
     from tubeavoid.params import (
         GroundSegmentationParams,
         LidarParams,
@@ -192,18 +196,27 @@ def warm_front_kernels(vehicle: bool = True) -> int:
     for k in range(3):
         t = 0.05 * k
         scan = lidar_scan(v * t, centres0 + vel * t, radii, lidar, time_s=t)
+        if k == 0 and on_compile is not None and _compiled(("tubeavoid.world.lidar",)):
+            on_compile()
         pts = np.vstack([scan.points, rim + vel[0] * t, block]) if k == 2 else scan.points
         perceive_scene(pts, TrackingParams(), v * t, GroundSegmentationParams(),
                        StructureParams())
     if vehicle:
         _fly_free()
-    compiled = 0
-    for name in _FRONT_MODULES:
+    return _compiled(_FRONT_MODULES)
+
+
+def _compiled(modules: Sequence[str]) -> int:
+    """Kernel signatures this process compiled (not loaded) in ``modules``."""
+    import importlib
+
+    n = 0
+    for name in modules:
         for obj in vars(importlib.import_module(name)).values():
             stats = getattr(obj, "stats", None)
             if stats is not None and hasattr(stats, "cache_misses"):
-                compiled += sum(stats.cache_misses.values())
-    return compiled
+                n += sum(stats.cache_misses.values())
+    return n
 
 
 def _fly_free() -> None:
