@@ -147,18 +147,22 @@ def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
     from tubeavoid.reproduce.specs import RUN_SPECS
     from tubeavoid.warmup import start_warmup, warm_front_kernels
 
-    # On a fresh install, the guidance and tracking kernels compile on the
-    # second core while this process compiles perception and the vehicle;
-    # it then waits for them instead of compiling them a second time
-    # (tubeavoid.warmup). From the cache, nothing waits.
-    proc = start_warmup(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)), vehicle=False)
-    def notice() -> None:
+    # On a fresh install (the LiDAR's kernel had to be compiled), the guidance
+    # and tracking kernels compile in a second process while this one
+    # compiles perception and the vehicle; it then waits for them instead of
+    # compiling them a second time (tubeavoid.warmup). From the cache,
+    # nothing is started and nothing waits.
+    warmup = []
+
+    def fresh_install() -> None:
+        warmup.append(start_warmup(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)),
+                                   vehicle=False))
         if not quiet:
             click.echo("tubeavoid: first run: numba compiles the kernels once and caches "
                        "them (some 15 s)", err=True)
 
-    if warm_front_kernels(on_compile=notice) and proc is not None:
-        proc.join(timeout=_WARMUP_WAIT_S)
+    if warm_front_kernels(on_compile=fresh_install) and warmup and warmup[0] is not None:
+        warmup[0].join(timeout=_WARMUP_WAIT_S)
     with Progress(_reproduction_unit, quiet=quiet) as progress:
         report = run_reproduction(out_dir, duration_s=duration, log=click.echo,
                                   progress=progress)

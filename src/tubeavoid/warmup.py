@@ -15,9 +15,9 @@ use (a fraction of a second).
   simulator's vehicle kernels last.
 * :func:`warm_front_kernels` compiles, in the calling process, the kernels a
   flight reaches first: the LiDAR cast, ground segmentation, clustering, the
-  sphere fits and the vehicle. ``tubeavoid demo`` starts the warm-up process
-  (guidance and tracking, without the vehicle), calls this, and when it
-  compiled anything (a fresh install) waits for the warm-up process before
+  sphere fits and the vehicle. ``tubeavoid demo`` calls this; when its first
+  kernel had to be compiled (a fresh install), it starts the warm-up process
+  (guidance and tracking, without the vehicle) and waits for it before
   flying: the two halves compile on two cores, each kernel once. A kernel
   that both processes reach is compiled twice, with the same result (numba
   writes a cache entry atomically, and a kernel's machine code does not
