@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import click
@@ -40,6 +41,17 @@ _WARMUP_WAIT_S = 300.0
 """Longest wait for the warm-up process's compilation on a fresh install, s
 (it takes about 10 s on a 2-core laptop-class machine; past this the job
 compiles what is still missing itself)."""
+
+def _first_run_notice(quiet: bool) -> Callable[[], None]:
+    """What a job says on stderr when numba's cache turns out to be fresh."""
+
+    def notice() -> None:
+        if not quiet:
+            click.echo("tubeavoid: first run: numba compiles the kernels once and caches "
+                       "them (some 15 s)", err=True)
+
+    return notice
+
 
 QUIET = click.option("--quiet", "-q", is_flag=True,
                      help="No progress on stderr (bars on a terminal, else a line every few "
@@ -82,6 +94,10 @@ def run(scenario: str, algorithm: str, seed: int | None, out: str | None, as_jso
         for name in (f"{stem}.npz", f"{stem}.json"):
             if (out_dir / name).is_dir():
                 raise UserError(f"--out {out!r}: cannot write {name}: it is a folder")
+    from tubeavoid.warmup import prepare_kernels
+
+    prepare_kernels((algorithm,), scenes=bool(scen.statics), notice=_first_run_notice(quiet),
+                    wait_s=_WARMUP_WAIT_S)
     task = f"{scen.name}/{algorithm}"
     total = round(scen.duration_s)
     done = 0
@@ -145,24 +161,10 @@ def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
             raise UserError(f"--duration: {exc}") from None
     out_dir = make_out_dir(out)
     from tubeavoid.reproduce.specs import RUN_SPECS
-    from tubeavoid.warmup import start_warmup, warm_front_kernels
+    from tubeavoid.warmup import prepare_kernels
 
-    # On a fresh install (the LiDAR's kernel had to be compiled), the guidance
-    # and tracking kernels compile in a second process while this one
-    # compiles perception and the vehicle; it then waits for them instead of
-    # compiling them a second time (tubeavoid.warmup). From the cache,
-    # nothing is started and nothing waits.
-    warmup = []
-
-    def fresh_install() -> None:
-        warmup.append(start_warmup(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)),
-                                   vehicle=False))
-        if not quiet:
-            click.echo("tubeavoid: first run: numba compiles the kernels once and caches "
-                       "them (some 15 s)", err=True)
-
-    if warm_front_kernels(on_compile=fresh_install) and warmup and warmup[0] is not None:
-        warmup[0].join(timeout=_WARMUP_WAIT_S)
+    prepare_kernels(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)),
+                    notice=_first_run_notice(quiet), wait_s=_WARMUP_WAIT_S)
     with Progress(_reproduction_unit, quiet=quiet) as progress:
         report = run_reproduction(out_dir, duration_s=duration, log=click.echo,
                                   progress=progress)

@@ -32,7 +32,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["start_warmup", "warm_front_kernels", "warm_kernels"]
+__all__ = ["prepare_kernels", "start_warmup", "warm_front_kernels", "warm_kernels"]
 
 
 def warm_kernels(
@@ -267,3 +267,49 @@ def start_warmup(
     except (OSError, RuntimeError):
         return None
     return proc
+
+
+def prepare_kernels(
+    algorithms: Sequence[str],
+    scenes: bool = False,
+    notice: Callable[[], None] | None = None,
+    wait_s: float = 300.0,
+) -> bool:
+    """Have every kernel of a simulated flight compiled or loaded, on two cores.
+
+    :func:`warm_front_kernels` in this process. When its first kernel had to
+    be compiled (a fresh install), the second half (guidance and tracking:
+    :func:`warm_kernels` without the vehicle) compiles meanwhile in a process
+    of :func:`start_warmup`, and this waits for it, instead of compiling it
+    again at the first scans. From the cache nothing is started.
+
+    Parameters
+    ----------
+    algorithms : sequence of str
+        Registry names of the laws the job will fly.
+    scenes : bool
+        The job's scenes have ground or static structure (their kernels too).
+    notice : callable, optional
+        Called once when the cache turns out to be fresh (the job can say
+        that the first run takes longer).
+    wait_s : float
+        Longest wait for the second process, s (about 10 s on this 2-core
+        machine); past it the job compiles what is missing itself.
+
+    Returns
+    -------
+    bool
+        Whether anything was compiled here (a fresh cache).
+    """
+    started: list[multiprocessing.Process | None] = []
+
+    def fresh() -> None:
+        started.append(start_warmup(tuple(algorithms), scenes=scenes, vehicle=False))
+        if notice is not None:
+            notice()
+
+    compiled = warm_front_kernels(on_compile=fresh) > 0
+    if started and started[0] is not None:
+        started[0].join(timeout=wait_s)
+    return compiled
+
