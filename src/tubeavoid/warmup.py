@@ -168,8 +168,8 @@ def warm_front_kernels(
     Returns
     -------
     int
-        Number of kernel signatures compiled here: 0 when everything came
-        from numba's cache.
+        Number of kernel signatures this call compiled: 0 when everything
+        came from numba's cache (or was compiled before in this process).
     """
     from tubeavoid.params import (
         GroundSegmentationParams,
@@ -180,6 +180,8 @@ def warm_front_kernels(
     from tubeavoid.perception.pipeline import perceive_scene
     from tubeavoid.world import lidar_scan
 
+    before = _compiled(_FRONT_MODULES)
+    cast_before = _compiled(("tubeavoid.world.lidar",))
     lidar = LidarParams()
     centres0 = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
     vel = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
@@ -196,14 +198,15 @@ def warm_front_kernels(
     for k in range(3):
         t = 0.05 * k
         scan = lidar_scan(v * t, centres0 + vel * t, radii, lidar, time_s=t)
-        if k == 0 and on_compile is not None and _compiled(("tubeavoid.world.lidar",)):
+        fresh = k == 0 and _compiled(("tubeavoid.world.lidar",)) > cast_before
+        if fresh and on_compile is not None:
             on_compile()
         pts = np.vstack([scan.points, rim + vel[0] * t, block]) if k == 2 else scan.points
         perceive_scene(pts, TrackingParams(), v * t, GroundSegmentationParams(),
                        StructureParams())
     if vehicle:
         _fly_free()
-    return _compiled(_FRONT_MODULES)
+    return _compiled(_FRONT_MODULES) - before
 
 
 def _compiled(modules: Sequence[str]) -> int:

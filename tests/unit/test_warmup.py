@@ -26,6 +26,16 @@ def test_warm_kernels_reaches_the_guidance_and_pipeline_kernels():
         assert dispatcher.signatures, dispatcher.py_func.__name__
 
 
+def test_prepare_kernels_on_a_filled_cache_starts_no_process(monkeypatch):
+    from tubeavoid import warmup
+
+    warmup.warm_front_kernels()  # compiled or loaded: from here on nothing is new
+    started = []
+    monkeypatch.setattr(warmup, "start_warmup", lambda *a, **k: started.append(a))
+    assert warmup.prepare_kernels(("tube",)) is False
+    assert started == []
+
+
 def test_start_warmup_runs_to_completion_in_a_second_process():
     proc = start_warmup(("tube",))
     assert proc is not None and proc.daemon
@@ -59,9 +69,12 @@ def test_front_kernels_are_the_types_a_flight_uses():
                 "_single_linkage", "tubeavoid.perception.bounding._label_order",
                 "tubeavoid.vehicle.model._block"):
         assert before[key], key
-    # ...and a second call compiles nothing: the count is of this process's
-    # compilations, which the first call made or loaded.
-    assert warm_front_kernels() == first
+    # ...and a second call compiles nothing (the first made or loaded them),
+    # so it reports no compilation and calls no first-run notice.
+    assert first >= 0
+    calls = []
+    assert warm_front_kernels(on_compile=lambda: calls.append(1)) == 0
+    assert calls == []
     # A flight (Sim II, tube, 3 s) needs no other signature of them: the
     # warm-up compiled exactly a flight's argument types.
     scen = dataclasses.replace(load_scenario("sim2"), duration_s=3.0)
