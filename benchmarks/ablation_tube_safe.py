@@ -41,6 +41,12 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     **{f"all but {k}": ("tube-safe", {k: _OFF[k]}) for k in _ON},
     "tube-safe (all on, the defaults)": ("tube-safe", {}),
     "defaults + lead_time_s 0.3": ("tube-safe", {"lead_time_s": 0.3}),
+    "defaults + ranking path": ("tube-safe", {"ranking": "path"}),
+    "defaults + ranking path, pass_horizon_s 5": (
+        "tube-safe", {"ranking": "path", "pass_horizon_s": 5.0}),
+    "defaults + ranking path, pass_horizon_s 5, slack 0.2, tube_step_s 0.05": (
+        "tube-safe", {"ranking": "path", "pass_horizon_s": 5.0, "clearance_slack_m": 0.2,
+                      "tube_step_s": 0.05}),
 }
 """Variant label -> (algorithm, TubeSafeParams overrides)."""
 

@@ -747,11 +747,37 @@ class TubeSafeParams:
     """Least distance of a checked flight and of the aiming point, in seconds of
     cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
     square-root position loop brakes, so the vehicle keeps cruise speed."""
+    pass_horizon_s: float = 0.0
+    """Least duration of every checked flight, in seconds of cruise, s (0: off,
+    the default): a candidate nearer than ``v_avg * pass_horizon_s`` (but no
+    farther than the goal) is moved out along its own direction to that
+    distance, and that farther point is checked and flown to. A flight that
+    ends before a threat has passed proves only that the vehicle is still clear
+    when it arrives, left in the obstacle's way: the reason the "path" and
+    "heading" rankings lost the margin in the design log. Checked over the
+    passage, the least-time candidate can be taken (with ``ranking = "path"``).
+    5 s is the peers' time horizon (``VOParams.time_horizon_s``): 18 m at
+    cruise, inside the 20 m LiDAR range, so the check never relies on
+    obstacles not yet seen. Development encounters (seed 11, 200), with
+    ranking "path": median time overhead 0.96 s (defaults) -> 0.75 s (slack
+    0.4 m) or 0.68 s (slack 0.2 m, ``tube_step_s`` 0.05), vo 0.65 s; runs below
+    the 2 m margin 2, 2 and 1 of 183 collision courses; no collision."""
+    tube_step_s: float | None = None
+    """Step of the sweep along the tube, s; None (the default): the tube's t_p
+    (``TubeParams.tube_step``, 0.025 s). At 0.05 s the circles are 0.1-0.24 m
+    apart along the tube (2-5 m/s), still four times denser than around a
+    circle, for half the candidates: with ``pass_horizon_s`` 5 and ranking
+    "path" a decision at 3 threats cost 2.0-2.1 times a tube decision at
+    0.025 s and 1.2-1.3 times at 0.05 s (``bench_guidance_ratio``), for the
+    same median time overhead on the development encounters (0.68 s); 0.1 s
+    cost 0.06 s of it (0.74 s)."""
     ranking: str = "goal"
     """Order in which candidates are checked: "goal" (eq. 11, distance to the
-    goal, the tube's), "path" (length of the flight through the candidate to
-    the goal) or "heading" (angle between the candidate's and the goal's
-    directions: the least deviation first, as velocity obstacles do)."""
+    goal, the tube's), "path" (length of the flight through the candidate,
+    after any look-ahead or pass-horizon move, to the goal: the estimated
+    arrival time times v_avg) or "heading" (angle between the candidate's and
+    the goal's directions: the least deviation first, as velocity obstacles
+    do). "path" and "heading" need ``pass_horizon_s`` to keep the margin."""
     turn_check: bool = True
     """Also fly each checked candidate as the vehicle turns onto it from its
     velocity now (``turn_delay_s``, then ``turn_accel_mps2``), and keep the
@@ -792,13 +818,15 @@ class TubeSafeParams:
         _check_ranges(self, {
             "clearance_slack_m": (0.0, 5.0, True), "slack_fraction": (0.0, 1.0, False),
             "lead_time_s": (0.0, 2.0, True), "escape_lead_s": _POS,
-            "min_lookahead_s": (0.0, 10.0, True),
+            "min_lookahead_s": (0.0, 10.0, True), "pass_horizon_s": (0.0, 20.0, True),
             "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
             "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
             "turn_delay_s": (0.0, 2.0, True),
         })
         if self.turn_accel_mps2 is not None:
             _check_ranges(self, {"turn_accel_mps2": (0.0, 100.0, False)})
+        if self.tube_step_s is not None:
+            _check_ranges(self, {"tube_step_s": (0.0, 10.0, False)})
         _check_int(self, "escape_directions")
         if self.escape_directions < 6:
             raise ValueError("TubeSafeParams.escape_directions must be >= 6")

@@ -85,6 +85,115 @@ def test_slack_is_kept_by_the_chosen_flight_and_lookahead_sets_its_length():
     assert np.linalg.norm(d.aiming_point - r) >= SPEED * safe.min_lookahead_s - 1e-9
 
 
+def test_pass_horizon_checks_the_flight_past_a_crossing_sphere():
+    """A sphere crosses the goal line 15 m ahead at 2 m/s. Ranked by flight length
+    alone, the tube-safe pick is a point on the goal line short of the sphere's
+    path (11.6 m out): its flight clears r_s only because it ends there, and
+    flown on for the 5 s it goes 2.6 m into r_s. With the pass horizon the
+    checked and flown point lies 5 s of cruise out, that whole flight keeps the
+    slack, and it is still shorter to the goal than the tube's eq. (11) pick."""
+    obs = [_obs((15.0, 8.0, 0.0), (0.0, -2.0, 0.0), radius=3.0)]
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    P, V, A, R = _arrays(obs)
+
+    def flown_on(aim, seconds):
+        u = (aim - r) / np.linalg.norm(aim - r)
+        return r + u * (SPEED * seconds)
+
+    def length(aim):
+        return np.linalg.norm(aim - r) + np.linalg.norm(GOAL - aim)
+
+    myopic = tube_safe_aiming_point(
+        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(ranking="path", pass_horizon_s=0.0))
+    assert myopic.fallback is None
+    assert np.linalg.norm(myopic.aiming_point - r) < 12.0
+    assert path_clearances(r, myopic.aiming_point[None], P, V, A, R, SPEED, 0.05)[0] > 0.0
+    on = flown_on(myopic.aiming_point, 5.0)
+    assert path_clearances(r, on[None], P, V, A, R, SPEED, 0.05)[0] < -2.0
+
+    safe = TubeSafeParams(ranking="path", pass_horizon_s=5.0)
+    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=safe)
+    assert d.fallback is None
+    assert np.linalg.norm(d.aiming_point - r) == pytest.approx(SPEED * 5.0, abs=1e-9)
+    clear = path_clearances(r, d.aiming_point[None], P, V, A, R, SPEED, 0.05)[0]
+    assert clear > safe.clearance_slack_m  # r_s plus the full slack, over the 5 s
+    goal_pick = tube_safe_aiming_point(
+        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(ranking="goal", pass_horizon_s=0.0))
+    assert length(d.aiming_point) < length(goal_pick.aiming_point) - 0.3
+
+
+def test_path_ranking_is_the_flight_length_through_the_moved_candidate():
+    """The compiled pass's "path" scores are |c - r0| + |g - c| of the moved
+    candidates (numpy, 1e-9 m), their keys order them as ranking_keys does, and
+    the eq. (11) scores of the same call without path_rank are unchanged."""
+    from tubeavoid.guidance.selection import ranking_keys
+    from tubeavoid.guidance.tube import _circles
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        r0 = rng.normal(size=3)
+        P = rng.uniform(-20.0, 20.0, size=(2, 3))
+        V, A = rng.normal(size=(2, 3)) * 2.0, rng.normal(size=(2, 3)) * 0.3
+        R = rng.uniform(1.5, 4.0, 2)
+        circles = _circles(r0, P, V, A, R, rng.uniform(0.0, 6.0, 2), TUBE)
+        reach = rng.uniform(0.0, 20.0)
+        cand, d_s, _, keys = circles.candidates(TUBE.n_phi, GOAL, None, r0, reach, path_rank=True)
+        cand, d_s, keys = cand.copy(), d_s.copy(), keys.copy()
+        want = (np.linalg.norm(cand - r0[:, None], axis=0)
+                + np.linalg.norm(GOAL[:, None] - cand, axis=0))
+        np.testing.assert_allclose(d_s, want, rtol=0.0, atol=1e-9)
+        np.testing.assert_array_equal(np.argsort(keys), np.argsort(ranking_keys(d_s, 1e-6)))
+        plain, d_goal, _, _ = circles.candidates(TUBE.n_phi, GOAL, None, r0, reach)
+        np.testing.assert_array_equal(plain, cand)  # the same moved points
+        d_goal = d_goal.copy()  # a work array: the next call reuses it
+        raw = circles.points(TUBE.n_phi).reshape(3, -1)
+        np.testing.assert_allclose(d_goal, np.linalg.norm(raw - GOAL[:, None], axis=0), atol=1e-9)
+
+
+def test_pass_horizon_ends_at_the_goal():
+    """10 m from the goal, the 5 s horizon (18 m) is cut at the goal's distance:
+    the vehicle stops there, so obstacles beyond it are not its concern."""
+    goal = np.array([10.0, 0.0, 0.0])
+    obs = [_obs((7.0, 4.0, 0.0), (0.0, -1.0, 0.0), radius=2.0)]
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    near = tube_safe_aiming_point(
+        r, v, goal, obs, params=TUBE, safe=TubeSafeParams(ranking="path", pass_horizon_s=0.0))
+    assert np.linalg.norm(near.aiming_point - r) == pytest.approx(SPEED * 1.5, abs=1e-9)
+    d = tube_safe_aiming_point(
+        r, v, goal, obs, params=TUBE, safe=TubeSafeParams(ranking="path", pass_horizon_s=5.0))
+    assert d.avoid and d.fallback is None
+    assert np.linalg.norm(d.aiming_point - r) == pytest.approx(10.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("value", [-0.1, 20.5, float("nan")])
+def test_pass_horizon_is_validated(value):
+    with pytest.raises(ValueError, match="pass_horizon_s"):
+        TubeSafeParams(pass_horizon_s=value)
+
+
+def test_tube_step_sets_the_sweep_of_the_tube():
+    """A sphere 30 m ahead coming at 1 m/s (t1 about 5.6 s, so the whole +-5 s
+    tube lies ahead): at the tube's 0.025 s there are 1 + 401 circles of 24
+    candidates, at 0.05 s 1 + 201, their centres |v| t_p = 0.05 m apart along
+    the obstacle's path."""
+    from tubeavoid.guidance.tube import _circles
+
+    obs = [_obs((30.0, 0.0, 0.0), (-1.0, 0.0, 0.0), radius=3.0)]
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams())
+    half = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE,
+                                  safe=TubeSafeParams(tube_step_s=0.05))
+    assert d.candidates.shape[0] == TUBE.n_phi * 402
+    assert half.candidates.shape[0] == TUBE.n_phi * 202
+    P, V, A, R = _arrays(obs)
+    c = _circles(r, P, V, A, R, np.array([5.6]), TUBE, 0.05)
+    np.testing.assert_allclose(np.diff(c.times[1:]), 0.05, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(c.centres[:, 1:], axis=1), axis=0), 0.05,
+                               atol=1e-12)
+    with pytest.raises(ValueError, match="tube_step_s"):
+        TubeSafeParams(tube_step_s=0.0)
+
+
 def test_slack_is_capped_by_the_current_clearance():
     """0.3 m outside r_s, a 0.4 m slack would put the vehicle inside its own
     inflated sphere; the cap keeps a decision that is not an escape."""

@@ -182,6 +182,7 @@ class _Circles:
         owner_ids: np.ndarray | None = None,
         origin: np.ndarray | None = None,
         reach: float = 0.0,
+        path_rank: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Eq. (10) for every circle and eq. (11) for every candidate, in one
         compiled pass.
@@ -200,13 +201,18 @@ class _Circles:
             direction from it, after d_s (tube-safe's look-ahead).
         reach : float
             See ``origin``, m; 0 moves nothing.
+        path_rank : bool
+            Rank by the length of the flight through each (moved) candidate,
+            ``|c - origin| + |goal - c|`` (tube-safe's ``ranking = "path"``),
+            instead of eq. (11); needs ``origin``.
 
         Returns
         -------
         cand : ndarray, shape (3, K * n_phi)
             Candidates, component-major, circle by circle, NED, m.
         d_s : ndarray, shape (K * n_phi,)
-            Their goal distances (of the points before any move), m; a work
+            Their goal distances (of the points before any move), or with
+            ``path_rank`` their flight lengths, m; a work
             array of the selection (:func:`~tubeavoid.guidance.selection.scratch`),
             valid until the next call.
         source : ndarray of int, shape (K * n_phi,)
@@ -228,7 +234,7 @@ class _Circles:
         o = np.zeros(3) if origin is None else origin
         top, ok = _candidate_pass(self.centres, self.d1, self.d2, trig[0], trig[1], goal,
                                   owner.astype(np.int64), o, float(reach), D_S_QUANTUM_M, cand,
-                                  d_s, source, keys)  # fmt: skip
+                                  d_s, source, keys, bool(path_rank))  # fmt: skip
         if not (ok and top * (n + 1) / MAX_KEY <= D_S_QUANTUM_M):
             # Absurd distances: ranking_keys may coarsen the quantum (or fall back).
             keys = ranking_keys(d_s, D_S_QUANTUM_M)
@@ -237,13 +243,16 @@ class _Circles:
 
 @njit(cache=True, error_model="numpy")
 def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quantum, cand, d_s,
-                    source, keys):  # fmt: skip
+                    source, keys, path_rank=False):  # fmt: skip
     """``cand[:, k n + p] = centres[:, k] + cos[p] d1[:, k] + sin[p] d2[:, k]``
     (eq. 10; ``d1``, ``d2`` scaled to r_s), ``d_s`` its distance to ``goal``
     (eq. 11), ``keys`` its ranking key (:func:`rank_key` with ``quantum``) and
     ``source`` the circle's ``owner``, every candidate written once; with
     ``reach`` > 0 the candidate is then moved out to ``reach`` from ``origin``
-    (:func:`pushed_out`). The sums are in that order on every machine (a
+    (:func:`pushed_out`); with ``path_rank``, ``d_s`` and ``keys`` are those of
+    the flight length through the moved point, ``|c - origin| + |goal - c|``,
+    and the bound per circle is ``2 max(reach, |centre - origin| + r_s) +
+    |goal - origin|``. The sums are in that order on every machine (a
     matrix product's order and fused multiply-adds depend on the BLAS
     kernel). Returns (an upper bound on the largest d_s, every key valid):
     per circle ``|centre - goal| + r_s`` (inflated by 1e-12 for rounding), so
@@ -261,21 +270,36 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quant
         own = owner[k]
         o = k * n_phi
         ux, uy, uz = cx - gx, cy - gy, cz - gz
-        reach_k = math.sqrt(ux * ux + uy * uy + uz * uz) + math.sqrt(ax * ax + ay * ay + az * az)
+        r_k = math.sqrt(ax * ax + ay * ay + az * az)
+        if path_rank:
+            wx, wy, wz = cx - origin[0], cy - origin[1], cz - origin[2]
+            hx, hy, hz = gx - origin[0], gy - origin[1], gz - origin[2]
+            out_k = max(reach, math.sqrt(wx * wx + wy * wy + wz * wz) + r_k)
+            reach_k = 2.0 * out_k + math.sqrt(hx * hx + hy * hy + hz * hz)
+        else:
+            reach_k = math.sqrt(ux * ux + uy * uy + uz * uz) + r_k
         top = max(top, reach_k * (1.0 + 1e-12))
         for p in range(n_phi):
             c, s = cos[p], sin[p]
             x = cx + (c * ax + s * bx)
             y = cy + (c * ay + s * by)
             z = cz + (c * az + s * bz)
-            ex, ey, ez = x - gx, y - gy, z - gz
-            ds = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (11)
+            if push:
+                xo, yo, zo = x, y, z
+                x, y, z = pushed_out(x, y, z, origin, reach)
+            else:
+                xo, yo, zo = x, y, z
+            if path_rank:
+                fx, fy, fz = x - origin[0], y - origin[1], z - origin[2]
+                ex, ey, ez = x - gx, y - gy, z - gz
+                ds = math.sqrt(fx * fx + fy * fy + fz * fz) + math.sqrt(ex * ex + ey * ey + ez * ez)
+            else:
+                ex, ey, ez = xo - gx, yo - gy, zo - gz
+                ds = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (11)
             d_s[o + p] = ds
             key, valid = rank_key(ds, quantum, n, o + p)
             keys[o + p] = key
             ok &= valid
-            if push:
-                x, y, z = pushed_out(x, y, z, origin, reach)
             cand[0, o + p], cand[1, o + p], cand[2, o + p] = x, y, z
             source[o + p] = own
     return top, ok
@@ -304,19 +328,20 @@ def _trig(n_phi: int) -> np.ndarray:
     return out
 
 
-def _circles(r, P, V, A, R, t1, params: TubeParams) -> _Circles:
+def _circles(r, P, V, A, R, t1, params: TubeParams, tube_step: float | None = None) -> _Circles:
     """Nominal and tube circles of m obstacles (P, V, A (m, 3); R, t1 (m,)).
 
     Ordered obstacle by obstacle: its nominal circle (eqs. 5-10), then its
-    tube circles by increasing time (Sec. III-B). One compiled pass
-    (:func:`_circle_pass`).
+    tube circles by increasing time (Sec. III-B), every ``tube_step`` s
+    (default: t_p of ``params``). One compiled pass (:func:`_circle_pass`).
     """
-    k_max = int(np.floor(params.tube_half_length / params.tube_step + 1e-9))
+    step = params.tube_step if tube_step is None else tube_step
+    k_max = int(np.floor(params.tube_half_length / step + 1e-9))
     out = _circle_pass(
         np.ascontiguousarray(r, dtype=np.float64), np.ascontiguousarray(P, dtype=np.float64),
         np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
         np.ascontiguousarray(R, dtype=np.float64), np.ascontiguousarray(t1, dtype=np.float64),
-        k_max, float(params.tube_step), float(params.min_obstacle_speed),
+        k_max, float(step), float(params.min_obstacle_speed),
     )  # fmt: skip
     return _Circles(*out)
 

@@ -47,6 +47,22 @@ first that passes a flight check, eqs. 12-14) and changes, each switchable in
   no candidate passes ("best_exit"): the least-bad tube candidate is often
   next to the vehicle, which then stops in the obstacles' way.
 
+* **Pass horizon** (``pass_horizon_s``, off by default). Every candidate nearer
+  than ``v_avg * pass_horizon_s`` (at most the goal's distance) is moved out
+  along its own direction to that distance, like the look-ahead: the checked
+  flight then covers the threats' passage, not only the way to a point in
+  front of them. Without it, ranking by flight length ("path") takes a point
+  short of a crossing obstacle's path whose flight passes only because it
+  ends there (the design log's doubled dips); with it, "path" ranks the
+  flights that get past by their length (the least-time detour), and the
+  vehicle no longer flies the tube's wide detour to the candidate nearest the
+  goal. With ``ranking = "path"`` the flight lengths and their keys are
+  computed in the compiled candidate pass.
+* **Tube step** (``tube_step_s``, None: the tube's t_p). The swept tube is
+  sampled every ``tube_step_s`` instead of 0.025 s: circles 0.1-0.24 m apart
+  along the tube at 0.05 s, still about four times denser than around each
+  circle (15 degrees, 0.6 m at r_s = 2.4 m), for half the candidates.
+
 Tracking and stale-data options of the same dataclass (longer coasting of
 occluded tracks, the stale-scan hold) act in the onboard pipeline, set by the
 registry for this law (:mod:`tubeavoid.guidance.registry`).
@@ -318,7 +334,7 @@ def tube_safe_aiming_point(
             r, v, P[threat], V[threat], A[threat], Rs[threat], prm.detect_step, prm.detect_horizon
         )
         t1 = np.where(np.isfinite(t1s), t1s, t1)
-    circles = _circles(r, P[threat], V[threat], A[threat], Rs[threat], t1, prm)
+    circles = _circles(r, P[threat], V[threat], A[threat], Rs[threat], t1, prm, sp.tube_step_s)
     tau = sp.lead_time_s
     if tau > 0.0:
         r0 = r + v * tau
@@ -331,15 +347,18 @@ def tube_safe_aiming_point(
     # that far, so the position loop keeps cruise speed instead of braking onto
     # a point a few metres ahead. Ranking keeps the tube's d_s.
     reach = speed * sp.min_lookahead_s if sp.min_lookahead_s > 0.0 else 0.0
-    cand, d_s, source, keys = circles.candidates(prm.n_phi, g, threat, r0, reach)  # eqs. (10, 11)
+    if sp.pass_horizon_s > 0.0:
+        # Every flight is checked over the passage of the threats (up to the goal,
+        # where the vehicle stops), not only to a candidate just in front of them.
+        reach = max(reach, min(speed * sp.pass_horizon_s, float(np.linalg.norm(g - r0))))
+    # With ranking "path": the length of the flight through the (moved) aiming
+    # point, |c - r0| + |g - c|, and its keys, in the same compiled pass.
+    path_rank = sp.ranking == "path"
+    cand, d_s, source, keys = circles.candidates(
+        prm.n_phi, g, threat, r0, reach, path_rank=path_rank)  # eqs. (10, 11)
     common.update(candidate_source=source)
     quantum = D_S_QUANTUM_M
-    if sp.ranking == "path":
-        # The length of the flight through the aiming point, |c - r0| + |g - c|.
-        rel = cand - r0[:, None]
-        to_g = g[:, None] - cand
-        d_s = np.sqrt((rel * rel).sum(axis=0)) + np.sqrt((to_g * to_g).sum(axis=0))
-    elif sp.ranking == "heading":
+    if sp.ranking == "heading":
         # The turn away from the goal's direction, rad: the least deviation first.
         rel = cand - r0[:, None]
         to_g = g - r0
@@ -347,7 +366,7 @@ def tube_safe_aiming_point(
             np.sqrt((rel * rel).sum(axis=0)) * float(np.linalg.norm(to_g)), 1e-12)
         d_s = np.arccos(np.clip(cos, -1.0, 1.0))
         quantum = HEADING_QUANTUM_RAD
-    if sp.ranking != "goal":
+    if sp.ranking == "heading":
         keys = ranking_keys(d_s, quantum)
     # The checked and flown points (after the look-ahead push) are the candidates.
     common["candidates"] = cand.T
