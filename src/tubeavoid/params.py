@@ -717,16 +717,24 @@ class ORCAParams:
 @dataclass(frozen=True)
 class TubeSafeParams:
     """``tube-safe``: the bounding tube with its measured weaknesses fixed
-    (:mod:`tubeavoid.guidance.tube_safe`). Every change has a switch (0 or
-    False turns it off) for the ablation; with all off the law is the paper's
-    tube plus the pipeline defaults."""
+    (:mod:`tubeavoid.guidance.tube_safe`). Every change has a switch (0,
+    False, None or ranking "goal" turns it off) for the ablation; with all off
+    the law is the paper's tube plus the pipeline defaults."""
 
-    clearance_slack_m: float = 0.4
+    clearance_slack_m: float = 0.1
     """Largest slack added to every r_s for building the tube and checking the
     flights, m (0: off). Issue 14 measured a guidance-only 0.3 m slack cutting
     margin violations from 35/40 to 6/40 encounters, and 0.5 m forcing escapes
     where enlarged spheres overlapped; here the slack is also capped by the
-    current clearance (``slack_fraction``), which removes that failure."""
+    current clearance (``slack_fraction``), which removes that failure. 0.1 m
+    since the pass horizon (``pass_horizon_s``): with it, ranking "path" and
+    ``tube_step_s`` 0.05, the development encounters (seed 11, 0-199) gave, for
+    slack 0 / 0.1 / 0.15 / 0.2 / 0.3 / 0.4 m, runs below the 2 m margin 17 / 8 /
+    5 / 1 / 2 / 2 of 183 collision courses and median time overhead 0.60 /
+    0.64 / 0.68 / 0.68 / 0.73 / 0.76 s (vo 0.65 s); with ``tube_step_s`` 0.04,
+    0.1 m gave 5 and 0.64 s (encounters 200-399: 6 of 177, 0.66 s, vo 0.66 s).
+    The slack was 0.4 m before: with the tube's eq. (11) ranking and no pass
+    horizon, 0.96 s."""
     slack_fraction: float = 1.0
     """The slack of obstacle j is at most this fraction of the vehicle's
     clearance c_j from its r_s now, less 1 cm, so the vehicle is never inside
@@ -747,9 +755,9 @@ class TubeSafeParams:
     """Least distance of a checked flight and of the aiming point, in seconds of
     cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
     square-root position loop brakes, so the vehicle keeps cruise speed."""
-    pass_horizon_s: float = 0.0
-    """Least duration of every checked flight, in seconds of cruise, s (0: off,
-    the default): a candidate nearer than ``v_avg * pass_horizon_s`` (but no
+    pass_horizon_s: float = 5.0
+    """Least duration of every checked flight, in seconds of cruise, s (0: off):
+    a candidate nearer than ``v_avg * pass_horizon_s`` (but no
     farther than the goal) is moved out along its own direction to that
     distance, and that farther point is checked and flown to. A flight that
     ends before a threat has passed proves only that the vehicle is still clear
@@ -762,22 +770,28 @@ class TubeSafeParams:
     ranking "path": median time overhead 0.96 s (defaults) -> 0.75 s (slack
     0.4 m) or 0.68 s (slack 0.2 m, ``tube_step_s`` 0.05), vo 0.65 s; runs below
     the 2 m margin 2, 2 and 1 of 183 collision courses; no collision."""
-    tube_step_s: float | None = None
-    """Step of the sweep along the tube, s; None (the default): the tube's t_p
-    (``TubeParams.tube_step``, 0.025 s). At 0.05 s the circles are 0.1-0.24 m
+    tube_step_s: float | None = 0.04
+    """Step of the sweep along the tube, s; None: the tube's t_p
+    (``TubeParams.tube_step``, 0.025 s). At 0.04 s (the default) the decision
+    at 3 threats cost 1.37-1.47 times a tube decision (the defaults before:
+    1.44-1.48, same runs). At 0.05 s the circles are 0.1-0.24 m
     apart along the tube (2-5 m/s), still four times denser than around a
     circle, for half the candidates: with ``pass_horizon_s`` 5 and ranking
     "path" a decision at 3 threats cost 2.0-2.1 times a tube decision at
     0.025 s and 1.2-1.3 times at 0.05 s (``bench_guidance_ratio``), for the
     same median time overhead on the development encounters (0.68 s); 0.1 s
     cost 0.06 s of it (0.74 s)."""
-    ranking: str = "goal"
+    ranking: str = "path"
     """Order in which candidates are checked: "goal" (eq. 11, distance to the
     goal, the tube's), "path" (length of the flight through the candidate,
     after any look-ahead or pass-horizon move, to the goal: the estimated
     arrival time times v_avg) or "heading" (angle between the candidate's and
     the goal's directions: the least deviation first, as velocity obstacles
-    do). "path" and "heading" need ``pass_horizon_s`` to keep the margin."""
+    do). "path" and "heading" need ``pass_horizon_s`` to keep the margin.
+    "path" by default: the tube's "goal" ranking takes the candidate nearest the
+    goal, a wide detour around the swept tube (median path overhead 2.7 m on
+    the development encounters, against 1.3 m for vo); with the pass horizon,
+    "path" 1.6 m."""
     turn_check: bool = True
     """Also fly each checked candidate as the vehicle turns onto it from its
     velocity now (``turn_delay_s``, then ``turn_accel_mps2``), and keep the

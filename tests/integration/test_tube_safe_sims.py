@@ -10,7 +10,7 @@ from tubeavoid.sim import simulate
 
 @pytest.mark.parametrize(
     ("name", "sep_min_m", "goal_max_s"),
-    [("sim1", 2.0, 11.5), ("sim2", 2.0, 11.0)],  # measured 2.69 m / 10.95 s, 2.47 m / 10.32 s
+    [("sim1", 2.0, 11.5), ("sim2", 2.0, 11.0)],  # measured 2.13 m / 10.56 s, 2.15 m / 9.71 s
 )
 def test_tube_safe_keeps_the_margin_in_the_paper_simulations(name, sep_min_m, goal_max_s):
     result = simulate(load_scenario(name), "tube-safe")

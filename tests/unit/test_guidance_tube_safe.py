@@ -22,7 +22,12 @@ SPEED = TUBE.speed_mps
 ALL_OFF = TubeSafeParams(
     clearance_slack_m=0.0, goal_path_threats=False, lead_time_s=0.0, min_lookahead_s=0.0,
     full_speed_escape=False, occlusion_coast_s=0.0, stale_scan_hold_s=0.0, turn_check=False,
+    ranking="goal", pass_horizon_s=0.0, tube_step_s=None,
 )  # fmt: skip
+
+
+LEGACY = dict(ranking="goal", pass_horizon_s=0.0, clearance_slack_m=0.4, tube_step_s=None)
+"""The defaults before the pass horizon (the tests written on them pin them)."""
 
 
 def _obs(p, v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0), radius=3.0):
@@ -103,22 +108,25 @@ def test_pass_horizon_checks_the_flight_past_a_crossing_sphere():
     def length(aim):
         return np.linalg.norm(aim - r) + np.linalg.norm(GOAL - aim)
 
+    base = dict(clearance_slack_m=0.4, tube_step_s=None)
     myopic = tube_safe_aiming_point(
-        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(ranking="path", pass_horizon_s=0.0))
+        r, v, GOAL, obs, params=TUBE,
+        safe=TubeSafeParams(ranking="path", pass_horizon_s=0.0, **base))
     assert myopic.fallback is None
     assert np.linalg.norm(myopic.aiming_point - r) < 12.0
     assert path_clearances(r, myopic.aiming_point[None], P, V, A, R, SPEED, 0.05)[0] > 0.0
     on = flown_on(myopic.aiming_point, 5.0)
     assert path_clearances(r, on[None], P, V, A, R, SPEED, 0.05)[0] < -2.0
 
-    safe = TubeSafeParams(ranking="path", pass_horizon_s=5.0)
+    safe = TubeSafeParams(ranking="path", pass_horizon_s=5.0, **base)
     d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=safe)
     assert d.fallback is None
     assert np.linalg.norm(d.aiming_point - r) == pytest.approx(SPEED * 5.0, abs=1e-9)
     clear = path_clearances(r, d.aiming_point[None], P, V, A, R, SPEED, 0.05)[0]
     assert clear > safe.clearance_slack_m  # r_s plus the full slack, over the 5 s
     goal_pick = tube_safe_aiming_point(
-        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(ranking="goal", pass_horizon_s=0.0))
+        r, v, GOAL, obs, params=TUBE,
+        safe=TubeSafeParams(ranking="goal", pass_horizon_s=0.0, **base))
     assert length(d.aiming_point) < length(goal_pick.aiming_point) - 0.3
 
 
@@ -180,7 +188,8 @@ def test_tube_step_sets_the_sweep_of_the_tube():
 
     obs = [_obs((30.0, 0.0, 0.0), (-1.0, 0.0, 0.0), radius=3.0)]
     r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
-    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams())
+    d = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE,
+                               safe=TubeSafeParams(tube_step_s=None))
     half = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE,
                                   safe=TubeSafeParams(tube_step_s=0.05))
     assert d.candidates.shape[0] == TUBE.n_phi * 402
@@ -329,13 +338,14 @@ def test_turn_check_changes_nothing_when_already_flying_at_the_candidate():
 def test_turn_check_steers_tube_safe_away_from_a_candidate_it_cannot_fly():
     """A sphere (r_s 2.5 m) 8 m ahead, drifting left at 1 m/s, the vehicle at
     cruise along +x. Without the turn check the chosen flight's turning path
-    enters r_s (by 0.14 m); with it, the chosen one's keeps the 0.4 m slack."""
+    enters r_s (by 0.14 m with the last release's defaults, 0.03 m with
+    today's); with it, the chosen one's keeps the slack (0.4 m, 0.1 m)."""
     r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
     obs = [_obs((8.0, 0.5, 0.0), v=(0.0, -1.0, 0.0), radius=2.5)]
     accel = 9.80665 * math.tan(math.radians(20.0))
-    on = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams())
+    on = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(**LEGACY))
     off = tube_safe_aiming_point(
-        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(turn_check=False))
+        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(turn_check=False, **LEGACY))
     assert on.avoid and off.avoid and on.fallback is None and off.fallback is None
 
     def turn(d):
@@ -344,6 +354,13 @@ def test_turn_check_steers_tube_safe_away_from_a_candidate_it_cannot_fly():
 
     assert turn(off) < -0.1
     assert turn(on) > 0.39
+    # The defaults (0.1 m slack, ranking "path", pass horizon): the same, smaller.
+    on = tube_safe_aiming_point(r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams())
+    off = tube_safe_aiming_point(
+        r, v, GOAL, obs, params=TUBE, safe=TubeSafeParams(turn_check=False))
+    assert on.fallback is None and off.fallback is None
+    assert turn(off) < -0.02
+    assert turn(on) > 0.099
 
 
 def _ramp_min_clearance(r, v, u, P, V, R, accel, delay, t0, t1, dt=1e-3):
@@ -439,7 +456,7 @@ def test_slack_levels_skip_half_only_when_no_slack_fails_too():
     from tubeavoid.guidance.tube import _default_tube
     from tubeavoid.types import ObstacleEstimate
 
-    sp, prm = ts._default_safe(), _default_tube()
+    sp, prm = TubeSafeParams(**LEGACY).resolved(), _default_tube()
     keys_seen = []
 
     def spy(keys, checker, find_best=True):
@@ -461,7 +478,7 @@ def test_slack_levels_skip_half_only_when_no_slack_fails_too():
                     p = p / dist * (radius + rng.uniform(0.3, 1.0))
                 obs.append(ObstacleEstimate(p, rng.normal(size=3) * 1.5, np.zeros(3), radius))
             keys_seen.clear()
-            d = ts.tube_safe_aiming_point(r, v, goal, obs)
+            d = ts.tube_safe_aiming_point(r, v, goal, obs, safe=sp)
             if not keys_seen:
                 continue  # no collision course, or an escape from inside an r_s
             P = np.array([o.position for o in obs])
