@@ -757,19 +757,21 @@ class TubeSafeParams:
     square-root position loop brakes, so the vehicle keeps cruise speed."""
     pass_horizon_s: float = 5.0
     """Least duration of every checked flight, in seconds of cruise, s (0: off):
-    a candidate nearer than ``v_avg * pass_horizon_s`` (but no
-    farther than the goal) is moved out along its own direction to that
+    a candidate nearer than ``v_avg * pass_horizon_s`` (but no farther than the
+    goal, where the vehicle stops) is moved out along its own direction to that
     distance, and that farther point is checked and flown to. A flight that
     ends before a threat has passed proves only that the vehicle is still clear
-    when it arrives, left in the obstacle's way: the reason the "path" and
-    "heading" rankings lost the margin in the design log. Checked over the
-    passage, the least-time candidate can be taken (with ``ranking = "path"``).
-    5 s is the peers' time horizon (``VOParams.time_horizon_s``): 18 m at
-    cruise, inside the 20 m LiDAR range, so the check never relies on
-    obstacles not yet seen. Development encounters (seed 11, 200), with
-    ranking "path": median time overhead 0.96 s (defaults) -> 0.75 s (slack
-    0.4 m) or 0.68 s (slack 0.2 m, ``tube_step_s`` 0.05), vo 0.65 s; runs below
-    the 2 m margin 2, 2 and 1 of 183 collision courses; no collision."""
+    when it arrives, left in the obstacle's way: ranked by flight length, the
+    first such candidate is a point short of the obstacle's path, and the
+    detour only starts later. Checked over the passage, the shortest flight
+    that gets past is taken. 5 s is the peers' time horizon
+    (``VOParams.time_horizon_s``): 18 m at cruise, inside the 20 m LiDAR range,
+    so the check never relies on obstacles not yet seen. Development
+    encounters (seed 11, 0-199), median time overhead: ranking "path" without
+    the horizon 0.96 s (the tube's ranking: 0.96 s), with it 0.75 s (slack
+    0.4 m, 2 of 183 collision courses below 2 m either way); the defaults
+    0.64 s, 0.84 s without the horizon; vo 0.65 s. The ranking "goal" with it:
+    0.95 s."""
     tube_step_s: float | None = 0.04
     """Step of the sweep along the tube, s; None: the tube's t_p
     (``TubeParams.tube_step``, 0.025 s). At 0.04 s (the default) the decision
@@ -787,11 +789,13 @@ class TubeSafeParams:
     after any look-ahead or pass-horizon move, to the goal: the estimated
     arrival time times v_avg) or "heading" (angle between the candidate's and
     the goal's directions: the least deviation first, as velocity obstacles
-    do). "path" and "heading" need ``pass_horizon_s`` to keep the margin.
+    do). "path" and "heading" take short detours only with ``pass_horizon_s``.
     "path" by default: the tube's "goal" ranking takes the candidate nearest the
     goal, a wide detour around the swept tube (median path overhead 2.7 m on
-    the development encounters, against 1.3 m for vo); with the pass horizon,
-    "path" 1.6 m."""
+    the development encounters' collision courses, against 1.3 m for vo); with
+    the pass horizon, "path" 1.6 m. (The design log's doubled dips below the
+    margin with "path" were measured without the turn check; with it, 2 of
+    183 as with "goal".)"""
     turn_check: bool = True
     """Also fly each checked candidate as the vehicle turns onto it from its
     velocity now (``turn_delay_s``, then ``turn_accel_mps2``), and keep the

@@ -55,11 +55,11 @@ the goal, with the pass horizon below):
   flight then covers the threats' passage, not only the way to a point in
   front of them. Without it, ranking by flight length ("path") takes a point
   short of a crossing obstacle's path whose flight passes only because it
-  ends there (the design log's doubled dips); with it, "path" ranks the
-  flights that get past by their length (the least-time detour), and the
-  vehicle no longer flies the tube's wide detour to the candidate nearest the
-  goal. With ``ranking = "path"`` the flight lengths and their keys are
-  computed in the compiled candidate pass.
+  ends there, and the detour starts later (no time saved on the development
+  encounters); with it, "path" ranks the flights that get past by their
+  length (the least-time detour), and the vehicle no longer flies the tube's
+  wide detour to the candidate nearest the goal. With ``ranking = "path"`` the
+  flight lengths and their keys are computed in the compiled candidate pass.
 * **Tube step** (``tube_step_s``; None: the tube's t_p). The swept tube is
   sampled every ``tube_step_s`` (0.04 s) instead of 0.025 s: circles 0.08-0.2 m
   apart along the tube, still about four times denser than around each circle
