@@ -4,9 +4,11 @@ The paper's tube (:mod:`tubeavoid.guidance.tube`, kept unchanged as ``tube``)
 keeps the 2 m margin only on paper: its chosen candidate is the best-ranked one
 that *just* clears r_s, its escape crawls, and its flight check ignores the
 vehicle's current velocity. ``tube-safe`` keeps the tube's idea (candidates on
-the swept bounding spheres, ranked by their distance to the goal, eq. 11, the
-first that passes a flight check, eqs. 12-14) and changes, each switchable in
-:class:`~tubeavoid.params.TubeSafeParams` for the ablation:
+the swept bounding spheres, ranked, the first that passes a flight check, eqs.
+12-14) and changes, each switchable in :class:`~tubeavoid.params.TubeSafeParams`
+for the ablation (the ranking too: by default the length of the flight through
+the candidate to the goal, ``ranking = "path"``, instead of eq. 11's distance to
+the goal, with the pass horizon below):
 
 * **Clearance slack** (``clearance_slack_m``). The tube is built on, and every
   flight checked against, spheres of radius ``r_s + s_j`` with
@@ -46,6 +48,23 @@ first that passes a flight check, eqs. 12-14) and changes, each switchable in
   full speed. The same exit replaces the tube's "max_clearance" fallback when
   no candidate passes ("best_exit"): the least-bad tube candidate is often
   next to the vehicle, which then stops in the obstacles' way.
+
+* **Pass horizon** (``pass_horizon_s``). Every candidate nearer
+  than ``v_avg * pass_horizon_s`` (at most the goal's distance) is moved out
+  along its own direction to that distance, like the look-ahead: the checked
+  flight then covers the threats' passage, not only the way to a point in
+  front of them. Without it, ranking by flight length ("path") takes a point
+  short of a crossing obstacle's path whose flight passes only because it
+  ends there, and the detour starts later (no time saved on the development
+  encounters); with it, "path" ranks the flights that get past by their
+  length (the least-time detour), and the vehicle no longer flies the tube's
+  wide detour to the candidate nearest the goal. With ``ranking = "path"`` the
+  flight lengths and their keys are computed in the compiled candidate pass.
+* **Tube step** (``tube_step_s``; None: the tube's t_p). The swept tube is
+  sampled every ``tube_step_s`` (0.04 s) instead of 0.025 s: circles 0.08-0.2 m
+  apart along the tube, still about four times denser than around each circle
+  (15 degrees, 0.6 m at r_s = 2.4 m), for 0.6 of the candidates: what pays for
+  the longer checked flights of the pass horizon.
 
 Tracking and stale-data options of the same dataclass (longer coasting of
 occluded tracks, the stale-scan hold) act in the onboard pipeline, set by the
@@ -318,7 +337,7 @@ def tube_safe_aiming_point(
             r, v, P[threat], V[threat], A[threat], Rs[threat], prm.detect_step, prm.detect_horizon
         )
         t1 = np.where(np.isfinite(t1s), t1s, t1)
-    circles = _circles(r, P[threat], V[threat], A[threat], Rs[threat], t1, prm)
+    circles = _circles(r, P[threat], V[threat], A[threat], Rs[threat], t1, prm, sp.tube_step_s)
     tau = sp.lead_time_s
     if tau > 0.0:
         r0 = r + v * tau
@@ -331,15 +350,18 @@ def tube_safe_aiming_point(
     # that far, so the position loop keeps cruise speed instead of braking onto
     # a point a few metres ahead. Ranking keeps the tube's d_s.
     reach = speed * sp.min_lookahead_s if sp.min_lookahead_s > 0.0 else 0.0
-    cand, d_s, source, keys = circles.candidates(prm.n_phi, g, threat, r0, reach)  # eqs. (10, 11)
+    if sp.pass_horizon_s > 0.0:
+        # Every flight is checked over the passage of the threats (up to the goal,
+        # where the vehicle stops), not only to a candidate just in front of them.
+        reach = max(reach, min(speed * sp.pass_horizon_s, float(np.linalg.norm(g - r0))))
+    # With ranking "path": the length of the flight through the (moved) aiming
+    # point, |c - r0| + |g - c|, and its keys, in the same compiled pass.
+    path_rank = sp.ranking == "path"
+    cand, d_s, source, keys = circles.candidates(
+        prm.n_phi, g, threat, r0, reach, path_rank=path_rank)  # eqs. (10, 11)
     common.update(candidate_source=source)
     quantum = D_S_QUANTUM_M
-    if sp.ranking == "path":
-        # The length of the flight through the aiming point, |c - r0| + |g - c|.
-        rel = cand - r0[:, None]
-        to_g = g[:, None] - cand
-        d_s = np.sqrt((rel * rel).sum(axis=0)) + np.sqrt((to_g * to_g).sum(axis=0))
-    elif sp.ranking == "heading":
+    if sp.ranking == "heading":
         # The turn away from the goal's direction, rad: the least deviation first.
         rel = cand - r0[:, None]
         to_g = g - r0
@@ -347,7 +369,7 @@ def tube_safe_aiming_point(
             np.sqrt((rel * rel).sum(axis=0)) * float(np.linalg.norm(to_g)), 1e-12)
         d_s = np.arccos(np.clip(cos, -1.0, 1.0))
         quantum = HEADING_QUANTUM_RAD
-    if sp.ranking != "goal":
+    if sp.ranking == "heading":
         keys = ranking_keys(d_s, quantum)
     # The checked and flown points (after the look-ahead push) are the candidates.
     common["candidates"] = cand.T
