@@ -30,11 +30,12 @@ _OFF = {
     "ranking": "goal", "pass_horizon_s": 0.0, "tube_step_s": None,
 }  # fmt: skip
 _ON = {
-    "clearance_slack_m": 0.1, "goal_path_threats": True, "min_lookahead_s": 1.5,
+    "clearance_slack_m": 0.4, "goal_path_threats": True, "min_lookahead_s": 1.5,
     "full_speed_escape": True, "turn_check": True, "occlusion_coast_s": 2.0,
-    "ranking": "path", "pass_horizon_s": 5.0, "tube_step_s": 0.04,
 }  # fmt: skip
 """The changes on by default (the stale-scan hold acts only on lost scans, none here)."""
+FASTER = {"ranking": "path", "pass_horizon_s": 5.0, "clearance_slack_m": 0.1, "tube_step_s": 0.04}
+"""The faster setting (off by default: docs/SAFETY.md)."""
 VARIANTS: dict[str, tuple[str, dict]] = {
     "tube (the paper)": ("tube", {}),
     "tube-safe, every change off": ("tube-safe", _OFF),
@@ -43,10 +44,11 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     **{f"all but {k}": ("tube-safe", {k: _OFF[k]}) for k in _ON},
     "tube-safe (all on, the defaults)": ("tube-safe", {}),
     "defaults + lead_time_s 0.3": ("tube-safe", {"lead_time_s": 0.3}),
-    "defaults + clearance_slack_m 0.2": ("tube-safe", {"clearance_slack_m": 0.2}),
-    "last release's defaults (ranking goal, no pass horizon, slack 0.4, tube step 0.025)": (
-        "tube-safe", {"ranking": "goal", "pass_horizon_s": 0.0, "clearance_slack_m": 0.4,
-                      "tube_step_s": None}),
+    "defaults + ranking path": ("tube-safe", {"ranking": "path"}),
+    "defaults + pass_horizon_s 5": ("tube-safe", {"pass_horizon_s": 5.0}),
+    "defaults + ranking path + pass_horizon_s 5": (
+        "tube-safe", {"ranking": "path", "pass_horizon_s": 5.0}),
+    "faster setting (path, pass horizon 5 s, slack 0.1, tube step 0.04)": ("tube-safe", FASTER),
 }
 """Variant label -> (algorithm, TubeSafeParams overrides)."""
 

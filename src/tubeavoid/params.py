@@ -721,20 +721,18 @@ class TubeSafeParams:
     False, None or ranking "goal" turns it off) for the ablation; with all off
     the law is the paper's tube plus the pipeline defaults."""
 
-    clearance_slack_m: float = 0.1
+    clearance_slack_m: float = 0.4
     """Largest slack added to every r_s for building the tube and checking the
     flights, m (0: off). Issue 14 measured a guidance-only 0.3 m slack cutting
     margin violations from 35/40 to 6/40 encounters, and 0.5 m forcing escapes
     where enlarged spheres overlapped; here the slack is also capped by the
-    current clearance (``slack_fraction``), which removes that failure. 0.1 m
-    since the pass horizon (``pass_horizon_s``): with it, ranking "path" and
-    ``tube_step_s`` 0.05, the development encounters (seed 11, 0-199) gave, for
-    slack 0 / 0.1 / 0.15 / 0.2 / 0.3 / 0.4 m, runs below the 2 m margin 17 / 8 /
-    5 / 1 / 2 / 2 of 183 collision courses and median time overhead 0.60 /
-    0.64 / 0.68 / 0.68 / 0.73 / 0.76 s (vo 0.65 s); with ``tube_step_s`` 0.04,
-    0.1 m gave 5 and 0.64 s (encounters 200-399: 6 of 177, 0.66 s, vo 0.66 s).
-    The slack was 0.4 m before: with the tube's eq. (11) ranking and no pass
-    horizon, 0.96 s."""
+    current clearance (``slack_fraction``), which removes that failure. With
+    the faster setting (``pass_horizon_s`` 5, ranking "path", ``tube_step_s``
+    0.05), the development encounters (seed 11, 0-199) gave, for slack 0 / 0.1
+    / 0.15 / 0.2 / 0.3 / 0.4 m, runs below the 2 m margin 17 / 8 / 5 / 1 / 2 /
+    2 of 183 collision courses and median time overhead 0.60 / 0.64 / 0.68 /
+    0.68 / 0.73 / 0.76 s (vo 0.65 s); docs/SAFETY.md has the faster setting's
+    evaluation."""
     slack_fraction: float = 1.0
     """The slack of obstacle j is at most this fraction of the vehicle's
     clearance c_j from its r_s now, less 1 cm, so the vehicle is never inside
@@ -755,7 +753,7 @@ class TubeSafeParams:
     """Least distance of a checked flight and of the aiming point, in seconds of
     cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
     square-root position loop brakes, so the vehicle keeps cruise speed."""
-    pass_horizon_s: float = 5.0
+    pass_horizon_s: float = 0.0
     """Least duration of every checked flight, in seconds of cruise, s (0: off):
     a candidate nearer than ``v_avg * pass_horizon_s`` (but no farther than the
     goal, where the vehicle stops) is moved out along its own direction to that
@@ -769,30 +767,33 @@ class TubeSafeParams:
     so the check never relies on obstacles not yet seen. Development
     encounters (seed 11, 0-199), median time overhead: ranking "path" without
     the horizon 0.96 s (the tube's ranking: 0.96 s), with it 0.75 s (slack
-    0.4 m, 2 of 183 collision courses below 2 m either way); the defaults
-    0.64 s, 0.84 s without the horizon; vo 0.65 s. The ranking "goal" with it:
-    0.95 s."""
-    tube_step_s: float | None = 0.04
-    """Step of the sweep along the tube, s; None: the tube's t_p
-    (``TubeParams.tube_step``, 0.025 s). At 0.04 s (the default) the decision
-    at 3 threats cost 1.37-1.47 times a tube decision (the defaults before:
-    1.44-1.48, same runs). At 0.05 s the circles are 0.1-0.24 m
-    apart along the tube (2-5 m/s), still four times denser than around a
-    circle, for half the candidates: with ``pass_horizon_s`` 5 and ranking
-    "path" a decision at 3 threats cost 2.0-2.1 times a tube decision at
-    0.025 s and 1.2-1.3 times at 0.05 s (``bench_guidance_ratio``), for the
-    same median time overhead on the development encounters (0.68 s); 0.1 s
-    cost 0.06 s of it (0.74 s)."""
-    ranking: str = "path"
+    0.4 m, 2 of 183 collision courses below 2 m either way); the faster
+    setting (this, ranking "path", slack 0.1 m, ``tube_step_s`` 0.04) 0.64 s,
+    0.84 s without the horizon; vo 0.65 s. The ranking "goal" with it: 0.95 s.
+    Off by default: on the 1000 evaluation encounters (seed 2026) the faster
+    setting's 0.60 s beat vo's 0.62 s, but it collided in 3 eight-obstacle
+    encounters where the defaults collide in none (docs/SAFETY.md)."""
+    tube_step_s: float | None = None
+    """Step of the sweep along the tube, s; None (the default): the tube's t_p
+    (``TubeParams.tube_step``, 0.025 s). The faster setting's 0.04 s keeps
+    its decision at 3 threats at 1.37-1.47 times a tube decision (ranking
+    "path" and ``pass_horizon_s`` 5 check longer flights: at 0.025 s they
+    cost 2.0-2.1 times). At 0.05 s the circles are 0.1-0.24 m apart along the
+    tube (2-5 m/s), still four times denser than around a circle, for half
+    the candidates (1.2-1.3 times a tube decision) and the same median time
+    overhead on the development encounters (0.68 s); 0.1 s cost 0.06 s of it
+    (0.74 s)."""
+    ranking: str = "goal"
     """Order in which candidates are checked: "goal" (eq. 11, distance to the
     goal, the tube's), "path" (length of the flight through the candidate,
     after any look-ahead or pass-horizon move, to the goal: the estimated
     arrival time times v_avg) or "heading" (angle between the candidate's and
     the goal's directions: the least deviation first, as velocity obstacles
     do). "path" and "heading" take short detours only with ``pass_horizon_s``.
-    "path" by default: the tube's "goal" ranking takes the candidate nearest the
-    goal, a wide detour around the swept tube (median path overhead 2.7 m on
-    the development encounters' collision courses, against 1.3 m for vo); with
+    "goal" by default (the faster setting's "path": see ``pass_horizon_s``).
+    The tube's "goal" ranking takes the candidate nearest the goal, a wide
+    detour around the swept tube (median path overhead 2.7 m on the
+    development encounters' collision courses, against 1.3 m for vo); with
     the pass horizon, "path" 1.6 m. (The design log's doubled dips below the
     margin with "path" were measured without the turn check; with it, 2 of
     183 as with "goal".)"""

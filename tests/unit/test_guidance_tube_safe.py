@@ -27,7 +27,19 @@ ALL_OFF = TubeSafeParams(
 
 
 LEGACY = dict(ranking="goal", pass_horizon_s=0.0, clearance_slack_m=0.4, tube_step_s=None)
-"""The defaults before the pass horizon (the tests written on them pin them)."""
+"""The defaults (the faster setting's switches off), pinned by the tests
+written on them."""
+FASTER = dict(ranking="path", pass_horizon_s=5.0, clearance_slack_m=0.1, tube_step_s=0.04)
+"""The faster setting of docs/SAFETY.md (off by default)."""
+
+
+def test_defaults_keep_the_faster_setting_off():
+    # On the evaluation encounters the faster setting collided 3 times in 1000
+    # where the defaults do not (docs/SAFETY.md): it stays opt-in.
+    sp = TubeSafeParams()
+    assert {k: getattr(sp, k) for k in LEGACY} == LEGACY
+    fast = TubeSafeParams(**FASTER)
+    assert (fast.ranking, fast.pass_horizon_s, fast.tube_step_s) == ("path", 5.0, 0.04)
 
 
 def _obs(p, v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0), radius=3.0):

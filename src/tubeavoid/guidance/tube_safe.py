@@ -6,9 +6,9 @@ that *just* clears r_s, its escape crawls, and its flight check ignores the
 vehicle's current velocity. ``tube-safe`` keeps the tube's idea (candidates on
 the swept bounding spheres, ranked, the first that passes a flight check, eqs.
 12-14) and changes, each switchable in :class:`~tubeavoid.params.TubeSafeParams`
-for the ablation (the ranking too: by default the length of the flight through
-the candidate to the goal, ``ranking = "path"``, instead of eq. 11's distance to
-the goal, with the pass horizon below):
+for the ablation (the ranking too: eq. 11's distance to the goal by default,
+or, in the faster setting with the pass horizon below, the length of the
+flight through the candidate to the goal, ``ranking = "path"``):
 
 * **Clearance slack** (``clearance_slack_m``). The tube is built on, and every
   flight checked against, spheres of radius ``r_s + s_j`` with
@@ -49,7 +49,11 @@ the goal, with the pass horizon below):
   no candidate passes ("best_exit"): the least-bad tube candidate is often
   next to the vehicle, which then stops in the obstacles' way.
 
-* **Pass horizon** (``pass_horizon_s``). Every candidate nearer
+* **Pass horizon** (``pass_horizon_s``; off by default, 5 s in the faster
+  setting: ``pass_horizon_s = 5``, ``ranking = "path"``,
+  ``clearance_slack_m = 0.1``, ``tube_step_s = 0.04``, which on the 1000
+  evaluation encounters beat vo's median time overhead but collided 3 times
+  where the defaults do not, docs/SAFETY.md). Every candidate nearer
   than ``v_avg * pass_horizon_s`` (at most the goal's distance) is moved out
   along its own direction to that distance, like the look-ahead: the checked
   flight then covers the threats' passage, not only the way to a point in
@@ -60,11 +64,11 @@ the goal, with the pass horizon below):
   length (the least-time detour), and the vehicle no longer flies the tube's
   wide detour to the candidate nearest the goal. With ``ranking = "path"`` the
   flight lengths and their keys are computed in the compiled candidate pass.
-* **Tube step** (``tube_step_s``; None: the tube's t_p). The swept tube is
-  sampled every ``tube_step_s`` (0.04 s) instead of 0.025 s: circles 0.08-0.2 m
-  apart along the tube, still about four times denser than around each circle
-  (15 degrees, 0.6 m at r_s = 2.4 m), for 0.6 of the candidates: what pays for
-  the longer checked flights of the pass horizon.
+* **Tube step** (``tube_step_s``; None, the default: the tube's t_p). The
+  faster setting samples the swept tube every 0.04 s instead of 0.025 s:
+  circles 0.08-0.2 m apart along the tube, still about four times denser than
+  around each circle (15 degrees, 0.6 m at r_s = 2.4 m), for 0.6 of the
+  candidates: what pays for the longer checked flights of the pass horizon.
 
 Tracking and stale-data options of the same dataclass (longer coasting of
 occluded tracks, the stale-scan hold) act in the onboard pipeline, set by the
