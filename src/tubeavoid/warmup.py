@@ -15,10 +15,13 @@ use (a fraction of a second).
   simulator's vehicle kernels last.
 * :func:`warm_front_kernels` compiles, in the calling process, the kernels a
   flight reaches first: the LiDAR cast, ground segmentation, clustering, the
-  sphere fits and the vehicle. ``tubeavoid demo`` calls this; when its first
-  kernel had to be compiled (a fresh install), it starts the warm-up process
-  (guidance and tracking, without the vehicle) and waits for it before
-  flying: the two halves compile on two cores, each kernel once. A kernel
+  sphere fits and the vehicle.
+* :func:`prepare_kernels` (``tubeavoid demo``, ``reproduce`` and ``run``)
+  calls it; when its first kernel had to be compiled (a fresh install), it
+  starts the warm-up process (guidance and tracking, without the vehicle)
+  and waits for it before flying: the two halves compile on two cores, each
+  kernel once (16.6-18.9 s for the demo's first run here, 19.7-21.5 s when
+  the flights compiled the rest themselves). A kernel
   that both processes reach is compiled twice, with the same result (numba
   writes a cache entry atomically, and a kernel's machine code does not
   depend on which process compiled it).
