@@ -20,8 +20,9 @@ use (a fraction of a second).
   calls it; when its first kernel had to be compiled (a fresh install), it
   starts the warm-up process (guidance and tracking, without the vehicle)
   and waits for it before flying: the two halves compile on two cores, each
-  kernel once (16.6-18.9 s for the demo's first run here, 19.7-21.5 s when
-  the flights compiled the rest themselves). A kernel
+  kernel once (the demo's first run: 16.6-18.9 s on this 2-core machine,
+  against 19.7-21.5 s when the job flew at once and compiled whatever it
+  reached before the warm-up process had). A kernel
   that both processes reach is compiled twice, with the same result (numba
   writes a cache entry atomically, and a kernel's machine code does not
   depend on which process compiled it).
