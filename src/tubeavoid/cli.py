@@ -11,12 +11,18 @@ from __future__ import annotations
 import json
 import os
 import sys
-from collections.abc import Callable
 from typing import Any
 
 import click
 
-from tubeavoid.cli_common import AlgorithmChoice, Progress, UserError, check_out, make_out_dir
+from tubeavoid.cli_common import (
+    AlgorithmChoice,
+    Progress,
+    UserError,
+    check_out,
+    first_run_notice,
+    make_out_dir,
+)
 from tubeavoid.cli_view import html_option
 
 
@@ -41,17 +47,6 @@ _WARMUP_WAIT_S = 300.0
 """Longest wait for the warm-up process's compilation on a fresh install, s
 (it takes about 10 s on a 2-core laptop-class machine; past this the job
 compiles what is still missing itself)."""
-
-def _first_run_notice(quiet: bool) -> Callable[[], None]:
-    """What a job says on stderr when numba's cache turns out to be fresh."""
-
-    def notice() -> None:
-        if not quiet:
-            click.echo("tubeavoid: first run: numba compiles the kernels once and caches "
-                       "them (some 15 s)", err=True)
-
-    return notice
-
 
 QUIET = click.option("--quiet", "-q", is_flag=True,
                      help="No progress on stderr (bars on a terminal, else a line every few "
@@ -96,7 +91,7 @@ def run(scenario: str, algorithm: str, seed: int | None, out: str | None, as_jso
                 raise UserError(f"--out {out!r}: cannot write {name}: it is a folder")
     from tubeavoid.warmup import prepare_kernels
 
-    prepare_kernels((algorithm,), scenes=bool(scen.statics), notice=_first_run_notice(quiet),
+    prepare_kernels((algorithm,), scenes=bool(scen.statics), notice=first_run_notice(quiet),
                     wait_s=_WARMUP_WAIT_S)
     task = f"{scen.name}/{algorithm}"
     total = round(scen.duration_s)
@@ -164,7 +159,7 @@ def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
     from tubeavoid.warmup import prepare_kernels
 
     prepare_kernels(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)),
-                    notice=_first_run_notice(quiet), wait_s=_WARMUP_WAIT_S)
+                    notice=first_run_notice(quiet), wait_s=_WARMUP_WAIT_S)
     with Progress(_reproduction_unit, quiet=quiet) as progress:
         report = run_reproduction(out_dir, duration_s=duration, log=click.echo,
                                   progress=progress)

@@ -296,6 +296,16 @@ def _run_one(config, out: Path, kw: dict[str, Any], label: str) -> dict[str, Any
     from tubeavoid.campaign.generator import GenerationError
     from tubeavoid.campaign.runner import run_campaign
 
+    if kw["scheduler"] is None and kw["trial"] is None:
+        # On a fresh install, compile the kernels once here, on two cores,
+        # before the workers start (each would compile all of them itself).
+        from tubeavoid.cli_common import first_run_notice
+        from tubeavoid.warmup import prepare_kernels
+
+        gen = config.generator
+        prepare_kernels(config.algorithms,
+                        scenes="urban" in gen.classes or gen.ground_z_m is not None,
+                        notice=first_run_notice(kw["quiet"]), only_if_fresh=True)
     with Progress("runs", quiet=kw["quiet"]) as progress:
         try:
             run = run_campaign(

@@ -10,6 +10,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -209,3 +210,15 @@ class Progress:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def first_run_notice(quiet: bool) -> Callable[[], None]:
+    """What a job says on stderr when numba's cache turns out to be fresh
+    (for :func:`tubeavoid.warmup.prepare_kernels`); nothing with ``--quiet``."""
+
+    def notice() -> None:
+        if not quiet:
+            click.echo("tubeavoid: first run: numba compiles the kernels once and caches "
+                       "them (10-20 s)", err=True)
+
+    return notice

@@ -145,7 +145,9 @@ _FRONT_MODULES = (
 
 
 def warm_front_kernels(
-    vehicle: bool = True, on_compile: Callable[[], None] | None = None
+    vehicle: bool = True,
+    on_compile: Callable[[], None] | None = None,
+    stop_if_cached: bool = False,
 ) -> int:
     """Compile (or load) the kernels a simulated flight reaches first, in order.
 
@@ -168,6 +170,10 @@ def warm_front_kernels(
         Called once, right after the LiDAR's cast, if that was compiled
         rather than loaded (a fresh cache: the rest takes seconds), so that
         a job can say so.
+    stop_if_cached : bool
+        Return right after the LiDAR's cast when it came from the cache (a job
+        whose own process flies nothing, such as a campaign's parent, then
+        loads nothing more).
 
     Returns
     -------
@@ -202,9 +208,12 @@ def warm_front_kernels(
     for k in range(3):
         t = 0.05 * k
         scan = lidar_scan(v * t, centres0 + vel * t, radii, lidar, time_s=t)
-        fresh = k == 0 and _compiled(("tubeavoid.world.lidar",)) > cast_before
-        if fresh and on_compile is not None:
-            on_compile()
+        if k == 0:
+            fresh = _compiled(("tubeavoid.world.lidar",)) > cast_before
+            if fresh and on_compile is not None:
+                on_compile()
+            if not fresh and stop_if_cached:
+                return 0
         pts = np.vstack([scan.points, rim + vel[0] * t, block]) if k == 2 else scan.points
         perceive_scene(pts, TrackingParams(), v * t, GroundSegmentationParams(),
                        StructureParams())
@@ -281,6 +290,7 @@ def prepare_kernels(
     scenes: bool = False,
     notice: Callable[[], None] | None = None,
     wait_s: float = 300.0,
+    only_if_fresh: bool = False,
 ) -> bool:
     """Have every kernel of a simulated flight compiled or loaded, on two cores.
 
@@ -302,6 +312,10 @@ def prepare_kernels(
     wait_s : float
         Longest wait for the second process, s (about 10 s on this 2-core
         machine); past it the job compiles what is missing itself.
+    only_if_fresh : bool
+        Load nothing more when the first kernel came from the cache (for a
+        job whose own process flies nothing: a campaign's parent, whose
+        workers load what they use).
 
     Returns
     -------
@@ -315,7 +329,7 @@ def prepare_kernels(
         if notice is not None:
             notice()
 
-    compiled = warm_front_kernels(on_compile=fresh) > 0
+    compiled = warm_front_kernels(on_compile=fresh, stop_if_cached=only_if_fresh) > 0
     if started and started[0] is not None:
         started[0].join(timeout=wait_s)
     return compiled

@@ -82,3 +82,22 @@ def test_front_kernels_are_the_types_a_flight_uses():
     after = _front_signatures()
     grown = {k: after[k] for k in before if after[k] != before[k] and before[k]}
     assert not grown, grown
+
+
+def test_a_cached_first_kernel_stops_the_front_warm_up_when_asked():
+    import subprocess
+    import sys
+
+    from tubeavoid.warmup import warm_front_kernels
+
+    warm_front_kernels(vehicle=False)  # the cache on disk now holds them
+    probe = (
+        "from tubeavoid.warmup import warm_front_kernels\n"
+        "from tubeavoid.perception import clustering\n"
+        "n = warm_front_kernels(stop_if_cached=True)\n"
+        "print(n, len(clustering._single_linkage.signatures))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, timeout=300).stdout.split()
+    # The LiDAR's kernel came from the cache, so nothing else was loaded.
+    assert out == ["0", "0"]
