@@ -16,8 +16,8 @@ use (a fraction of a second).
 * :func:`warm_front_kernels` compiles, in the calling process, the kernels a
   flight reaches first: the LiDAR cast, ground segmentation, clustering, the
   sphere fits and the vehicle.
-* :func:`prepare_kernels` (``tubeavoid demo``, ``reproduce`` and ``run``)
-  calls it; when its first kernel had to be compiled (a fresh install), it
+* :func:`prepare_kernels` (``tubeavoid demo``, ``reproduce``, ``run`` and a
+  local ``campaign``) calls it; when its first kernel had to be compiled (a fresh install), it
   starts the warm-up process (guidance and tracking, without the vehicle)
   and waits for it before flying: the two halves compile on two cores, each
   kernel once (the demo's first run: 16.6-18.9 s on this 2-core machine,
