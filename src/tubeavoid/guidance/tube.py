@@ -261,6 +261,8 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quant
     n = keys.size
     gx, gy, gz = goal[0], goal[1], goal[2]
     push = reach > 0.0
+    hx, hy, hz = gx - origin[0], gy - origin[1], gz - origin[2]
+    to_goal = math.sqrt(hx * hx + hy * hy + hz * hz)  # |goal - origin|, path_rank's bound
     top = 0.0
     ok = True
     for k in range(centres.shape[1]):
@@ -269,14 +271,13 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quant
         bx, by, bz = d2[0, k], d2[1, k], d2[2, k]
         own = owner[k]
         o = k * n_phi
-        ux, uy, uz = cx - gx, cy - gy, cz - gz
         r_k = math.sqrt(ax * ax + ay * ay + az * az)
         if path_rank:
             wx, wy, wz = cx - origin[0], cy - origin[1], cz - origin[2]
-            hx, hy, hz = gx - origin[0], gy - origin[1], gz - origin[2]
             out_k = max(reach, math.sqrt(wx * wx + wy * wy + wz * wz) + r_k)
-            reach_k = 2.0 * out_k + math.sqrt(hx * hx + hy * hy + hz * hz)
+            reach_k = 2.0 * out_k + to_goal
         else:
+            ux, uy, uz = cx - gx, cy - gy, cz - gz
             reach_k = math.sqrt(ux * ux + uy * uy + uz * uz) + r_k
         top = max(top, reach_k * (1.0 + 1e-12))
         for p in range(n_phi):
@@ -284,11 +285,9 @@ def _candidate_pass(centres, d1, d2, cos, sin, goal, owner, origin, reach, quant
             x = cx + (c * ax + s * bx)
             y = cy + (c * ay + s * by)
             z = cz + (c * az + s * bz)
+            xo, yo, zo = x, y, z  # before the push: eq. (11) ranks these
             if push:
-                xo, yo, zo = x, y, z
                 x, y, z = pushed_out(x, y, z, origin, reach)
-            else:
-                xo, yo, zo = x, y, z
             if path_rank:
                 fx, fy, fz = x - origin[0], y - origin[1], z - origin[2]
                 ex, ey, ez = x - gx, y - gy, z - gz
