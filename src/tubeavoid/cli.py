@@ -43,11 +43,6 @@ def _reproduction_unit(task: str) -> str:
     return "fig" if task == "figures" else "sim s"
 
 
-_WARMUP_WAIT_S = 300.0
-"""Longest wait for the warm-up process's compilation on a fresh install, s
-(it takes about 10 s on a 2-core laptop-class machine; past this the job
-compiles what is still missing itself)."""
-
 QUIET = click.option("--quiet", "-q", is_flag=True,
                      help="No progress on stderr (bars on a terminal, else a line every few "
                      "seconds).")
@@ -91,8 +86,7 @@ def run(scenario: str, algorithm: str, seed: int | None, out: str | None, as_jso
                 raise UserError(f"--out {out!r}: cannot write {name}: it is a folder")
     from tubeavoid.warmup import prepare_kernels
 
-    prepare_kernels((algorithm,), scenes=bool(scen.statics), notice=first_run_notice(quiet),
-                    wait_s=_WARMUP_WAIT_S)
+    prepare_kernels((algorithm,), scenes=bool(scen.statics), notice=first_run_notice(quiet))
     task = f"{scen.name}/{algorithm}"
     total = round(scen.duration_s)
     done = 0
@@ -159,7 +153,7 @@ def _reproduce(out: str, duration: float | None, quiet: bool) -> None:
     from tubeavoid.warmup import prepare_kernels
 
     prepare_kernels(tuple(dict.fromkeys(alg for _, _, alg in RUN_SPECS)),
-                    notice=first_run_notice(quiet), wait_s=_WARMUP_WAIT_S)
+                    notice=first_run_notice(quiet))
     with Progress(_reproduction_unit, quiet=quiet) as progress:
         report = run_reproduction(out_dir, duration_s=duration, log=click.echo,
                                   progress=progress)

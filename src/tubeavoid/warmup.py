@@ -17,12 +17,12 @@ use (a fraction of a second).
   flight reaches first: the LiDAR cast, ground segmentation, clustering, the
   sphere fits and the vehicle.
 * :func:`prepare_kernels` (``tubeavoid demo``, ``reproduce``, ``run`` and a
-  local ``campaign``) calls it; when its first kernel had to be compiled (a fresh install), it
-  starts the warm-up process (guidance and tracking, without the vehicle)
-  and waits for it before flying: the two halves compile on two cores, each
-  kernel once (the demo's first run: 16.6-18.9 s on this 2-core machine,
-  against 19.7-21.5 s when the job flew at once and compiled whatever it
-  reached before the warm-up process had). A kernel
+  local ``campaign``) calls it; when its first kernel had to be compiled (a
+  fresh install), it starts the warm-up process (guidance and tracking,
+  without the vehicle) and waits for it before flying: the two halves
+  compile on two cores, each kernel once (the demo's first run: 16.6-18.9 s
+  on this 2-core machine, against 19.7-21.5 s when the job flew at once and
+  compiled whatever it reached before the warm-up process had). A kernel
   that both processes reach is compiled twice, with the same result (numba
   writes a cache entry atomically, and a kernel's machine code does not
   depend on which process compiled it).
@@ -37,6 +37,15 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 __all__ = ["prepare_kernels", "start_warmup", "warm_front_kernels", "warm_kernels"]
+
+_VEHICLE_VELOCITY = np.array([3.4, 0.0, 0.0])
+"""The synthetic flights' vehicle velocity: north at cruise, NED, m/s."""
+_SPHERE_CENTRES = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
+"""Centres at t = 0 of the two spheres the synthetic scans see, NED, m."""
+_SPHERE_VELOCITIES = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
+"""Their velocities, closing on the vehicle, NED, m/s."""
+_SPHERE_RADII = np.array([1.5, 1.0])
+"""Their radii, m."""
 
 
 def warm_kernels(
@@ -74,7 +83,7 @@ def warm_kernels(
     # 1. Guidance: two spheres on a collision course with a vehicle flying
     # north at cruise (eq. 4 finds both), so that every law builds, ranks and
     # checks candidates, and the candidate verdicts of the run logs.
-    r, v, goal = np.zeros(3), np.array([3.4, 0.0, 0.0]), np.array([30.0, 0.0, 0.0])
+    r, v, goal = np.zeros(3), _VEHICLE_VELOCITY, np.array([30.0, 0.0, 0.0])
     threats = [
         ObstacleEstimate(np.array([12.0, 0.5, 0.0]), np.array([-1.0, 0.0, 0.0]), np.zeros(3), 3.0),
         ObstacleEstimate(np.array([14.0, -4.0, 0.5]), np.array([0.0, 1.2, 0.0]), np.zeros(3), 2.5),
@@ -103,9 +112,7 @@ def warm_kernels(
     # the LiDAR, so that ground segmentation, clustering, the sphere fits,
     # association, the Kalman filters and guidance run on real-looking scans.
     lidar = LidarParams()
-    centres0 = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
-    vel = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
-    radii = np.array([1.5, 1.0])
+    centres0, vel, radii = _SPHERE_CENTRES, _SPHERE_VELOCITIES, _SPHERE_RADII
     for name in algorithms:
         av = Avoider(params, name)
         for k in range(30):
@@ -193,10 +200,8 @@ def warm_front_kernels(
     before = _compiled(_FRONT_MODULES)
     cast_before = _compiled(("tubeavoid.world.lidar",))
     lidar = LidarParams()
-    centres0 = np.array([[14.0, 0.3, 0.0], [16.0, -5.0, 0.0]])
-    vel = np.array([[-2.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
-    radii = np.array([1.5, 1.0])
-    v = np.array([3.4, 0.0, 0.0])
+    centres0, vel, radii = _SPHERE_CENTRES, _SPHERE_VELOCITIES, _SPHERE_RADII
+    v = _VEHICLE_VELOCITY
     # Four returns on the far rim of the first sphere, apart from its cap: a
     # fragment too small to fit (the centroid fallback) on a fitted shell
     # (the rim-fragment test).
