@@ -205,8 +205,9 @@ def make_figures(
 
 
 _FIGURE_WORKERS = 2
-"""Default figure processes: the 21 figures of the demo take 5 s in one
-process (matplotlib, 0.1-0.6 s each) and 2.6-3 s in two."""
+"""Default figure processes: the 21 figures of the demo take 4.8 s in one
+process (matplotlib, 0.1-0.6 s each) and 2.5-2.6 s in two (this 2-core
+machine)."""
 
 _PENDING: list = []
 """The figure specs a forked worker draws from (inherited, not pickled)."""
@@ -220,7 +221,8 @@ def _render_spec(args: tuple[int, Path]) -> Path:
 
 
 def _render_all(specs: list, out_dir: Path, workers: int) -> Iterator[Path]:
-    """Paths of the drawn figures, in the order of ``specs``, as they finish."""
+    """Paths of the drawn figures, in the order of ``specs`` (the workers draw
+    ahead; each path comes once its figure and those before it are done)."""
     if workers <= 1 or len(specs) <= 1 or sys.platform != "linux":
         for name, _, _, render in specs:
             yield Path(render(out_dir / name))
