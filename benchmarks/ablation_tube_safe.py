@@ -28,14 +28,18 @@ _OFF = {
     "min_lookahead_s": 0.0, "full_speed_escape": False, "turn_check": False,
     "occlusion_coast_s": 0.0, "stale_scan_hold_s": 0.0,
     "ranking": "goal", "pass_horizon_s": 0.0, "tube_step_s": None,
+    "track_usable_s": None, "young_threat_s": 0.0,
 }  # fmt: skip
 _ON = {
-    "clearance_slack_m": 0.4, "goal_path_threats": True, "min_lookahead_s": 1.5,
+    "clearance_slack_m": 0.1, "goal_path_threats": True, "min_lookahead_s": 1.5,
     "full_speed_escape": True, "turn_check": True, "occlusion_coast_s": 2.0,
+    "ranking": "path", "pass_horizon_s": 5.0, "tube_step_s": 0.04,
+    "track_usable_s": 0.5, "young_threat_s": 1.5,
 }  # fmt: skip
 """The changes on by default (the stale-scan hold acts only on lost scans, none here)."""
-FASTER = {"ranking": "path", "pass_horizon_s": 5.0, "clearance_slack_m": 0.1, "tube_step_s": 0.04}
-"""The faster setting (off by default: docs/SAFETY.md)."""
+PREVIOUS = {"ranking": "goal", "pass_horizon_s": 0.0, "clearance_slack_m": 0.4,
+            "tube_step_s": None, "track_usable_s": None}
+"""The defaults before the early tracks (goal ranking, slack 0.4 m, no pass horizon)."""
 VARIANTS: dict[str, tuple[str, dict]] = {
     "tube (the paper)": ("tube", {}),
     "tube-safe, every change off": ("tube-safe", _OFF),
@@ -44,11 +48,8 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     **{f"all but {k}": ("tube-safe", {k: _OFF[k]}) for k in _ON},
     "tube-safe (all on, the defaults)": ("tube-safe", {}),
     "defaults + lead_time_s 0.3": ("tube-safe", {"lead_time_s": 0.3}),
-    "defaults + ranking path": ("tube-safe", {"ranking": "path"}),
-    "defaults + pass_horizon_s 5": ("tube-safe", {"pass_horizon_s": 5.0}),
-    "defaults + ranking path + pass_horizon_s 5": (
-        "tube-safe", {"ranking": "path", "pass_horizon_s": 5.0}),
-    "faster setting (path, pass horizon 5 s, slack 0.1, tube step 0.04)": ("tube-safe", FASTER),
+    "previous defaults (goal ranking, slack 0.4, no pass horizon, no early tracks)": (
+        "tube-safe", PREVIOUS),
 }
 """Variant label -> (algorithm, TubeSafeParams overrides)."""
 

@@ -63,7 +63,7 @@ from tubeavoid.guidance.registry import DEFAULT_ALGORITHM, get_law
 from tubeavoid.params import AllParams
 from tubeavoid.perception.ground import GroundSegmentation
 from tubeavoid.perception.pipeline import PerceptionOutput, perceive_scene
-from tubeavoid.tracking.manager import TrackManager
+from tubeavoid.tracking.manager import _AGE_TOL_S, TrackManager
 from tubeavoid.tracking.structure import StructureMotion
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate, TrackerOutput
 
@@ -138,7 +138,7 @@ class AvoiderOutput:
 
 
 def estimates_at(
-    tracker_out: TrackerOutput | None, now_s: float
+    tracker_out: TrackerOutput | None, now_s: float, young_after_s: float | None = None
 ) -> tuple[list[ObstacleEstimate], list[int]]:
     """Usable tracks as guidance inputs, propagated to ``now_s`` (eqs. 2 and 7).
 
@@ -149,11 +149,15 @@ def estimates_at(
         scan yet, no estimates.
     now_s : float
         Decision time, s.
+    young_after_s : float, optional
+        Also tracks not yet usable whose filter is at least this old at the
+        scan, s (``TrackingParams.young_tracks_after_s``); None: usable only.
 
     Returns
     -------
     estimates : list of ObstacleEstimate
-        NED, SI; radius r_s includes the margin.
+        NED, SI; radius r_s includes the margin; ``age_s`` is the age of the
+        track's filter, s (``TrackSnapshot.filter_start_s``).
     track_ids : list of int
         Track id of each estimate.
     """
@@ -162,13 +166,16 @@ def estimates_at(
     dt = now_s - tracker_out.time_s
     estimates, ids = [], []
     for tr in tracker_out.tracks:
-        if not tr.usable:
+        start = tr.first_detected_s if tr.filter_start_s is None else tr.filter_start_s
+        if not tr.usable and (
+            young_after_s is None or tracker_out.time_s - start < young_after_s - _AGE_TOL_S
+        ):
             continue
         p, v, a = tr.x[0:3], tr.x[3:6], tr.x[6:9]
         if dt != 0.0:
             p = predict_obstacle_position(p, v, a, dt)  # eq. (2)
             v = predict_obstacle_velocity(v, a, dt)  # eq. (7)
-        estimates.append(ObstacleEstimate(p, v, a.copy(), float(tr.radius)))
+        estimates.append(ObstacleEstimate(p, v, a.copy(), float(tr.radius), age_s=now_s - start))
         ids.append(tr.id)
     return estimates, ids
 
@@ -323,7 +330,7 @@ class Avoider:
             self._last_scan_time = ts
             self._last_observed = t
         self._last_time = t
-        estimates, ids = estimates_at(self._latest, t)
+        estimates, ids = estimates_at(self._latest, t, self._pipeline.tracking.young_tracks_after_s)
         if self._static is not None and self._static.spheres:
             zero = np.zeros(3)
             ahead = t - self._last_scan_time

@@ -417,6 +417,12 @@ class TrackingParams:
     setpoint is the vehicle's position: the position loop brakes) instead of
     flying on old tracks, s; 0: never (the paper's pipeline). ``tube-safe``
     sets it from ``TubeSafeParams.stale_scan_hold_s``."""
+    young_tracks_after_s: float | None = None
+    """Filter age from which the Avoider also hands a track that is not yet
+    usable (``convergence_time_s``) to guidance, marked young by its
+    ``ObstacleEstimate.age_s``, s; None: usable tracks only (the paper's
+    rule). The tracker itself is unchanged. ``tube-safe`` sets it from
+    ``TubeSafeParams.track_usable_s``."""
     fragment_surface_tol_m: float = 0.03
     """Clusters whose points all lie within this distance (or 4 fit RMS) of
     another cluster's fitted sphere surface are merged into it: rim returns
@@ -442,6 +448,8 @@ class TrackingParams:
             "fragment_surface_tol_m": (0.0, MAX_TRACK_DISTANCE_M, True),
             "stale_scan_hold_s": (0.0, 10.0, True),
         })
+        if self.young_tracks_after_s is not None:
+            _check_ranges(self, {"young_tracks_after_s": (0.0, MAX_TRACK_TIME_S, True)})
         if self.center_estimator not in ("fit", "centroid"):
             raise ValueError(
                 f"TrackingParams.center_estimator must be 'fit' or 'centroid', "
@@ -721,7 +729,7 @@ class TubeSafeParams:
     False, None or ranking "goal" turns it off) for the ablation; with all off
     the law is the paper's tube plus the pipeline defaults."""
 
-    clearance_slack_m: float = 0.4
+    clearance_slack_m: float = 0.1
     """Largest slack added to every r_s for building the tube and checking the
     flights, m (0: off). Issue 14 measured a guidance-only 0.3 m slack cutting
     margin violations from 35/40 to 6/40 encounters, and 0.5 m forcing escapes
@@ -753,7 +761,7 @@ class TubeSafeParams:
     """Least distance of a checked flight and of the aiming point, in seconds of
     cruise, s (0: off): 5.4 m at 3.6 m/s, beyond the 2.5 m from which the
     square-root position loop brakes, so the vehicle keeps cruise speed."""
-    pass_horizon_s: float = 0.0
+    pass_horizon_s: float = 5.0
     """Least duration of every checked flight, in seconds of cruise, s (0: off):
     a candidate nearer than ``v_avg * pass_horizon_s`` (but no farther than the
     goal, where the vehicle stops) is moved out along its own direction to that
@@ -773,7 +781,7 @@ class TubeSafeParams:
     Off by default: on the 1000 evaluation encounters (seed 2026) the faster
     setting's 0.60 s beat vo's 0.62 s, but it collided in 3 eight-obstacle
     encounters where the defaults collide in none (docs/SAFETY.md)."""
-    tube_step_s: float | None = None
+    tube_step_s: float | None = 0.04
     """Step of the sweep along the tube, s; None (the default): the tube's t_p
     (``TubeParams.tube_step``, 0.025 s). The faster setting's 0.04 s keeps
     its decision at 3 threats at 1.37-1.47 times a tube decision (ranking
@@ -783,7 +791,7 @@ class TubeSafeParams:
     the candidates (1.2-1.3 times a tube decision) and the same median time
     overhead on the development encounters (0.68 s); 0.1 s cost 0.06 s of it
     (0.74 s)."""
-    ranking: str = "goal"
+    ranking: str = "path"
     """Order in which candidates are checked: "goal" (eq. 11, distance to the
     goal, the tube's), "path" (length of the flight through the candidate,
     after any look-ahead or pass-horizon move, to the goal: the estimated
@@ -832,6 +840,30 @@ class TubeSafeParams:
     """With no scan for this long, hold position (brake) instead of flying on
     old tracks, s (0: off; after PX4's collision prevention, which brakes on
     stale range data): six lost scans at 20 Hz."""
+    track_usable_s: float | None = 0.5
+    """Filter age from which this law also gets tracks that are not yet
+    usable (the tracker's ``convergence_time_s``, the paper's 1 s), as young
+    estimates, s (None: usable tracks only; ``TrackingParams.
+    young_tracks_after_s`` for this law's pipeline; the tracker is
+    unchanged). An obstacle that comes out from behind a nearer one a few
+    metres away is invisible for the whole convergence period: in the
+    multi-obstacle encounters of the development set most collisions of every
+    law came that way, with no avoidance before contact. Ten scans (0.5 s)
+    give the constant-acceleration filter a usable velocity; its still noisy
+    course is trusted only over a short horizon (``young_threat_s``)."""
+    young_track_s: float = 1.0
+    """A track is young until its filter is this old, s (the paper's
+    convergence period, ``TrackingParams.convergence_time_s``: the young
+    estimates are those that ``track_usable_s`` adds)."""
+    young_threat_s: float = 1.5
+    """A young track is a threat (eq. 4) only while its predicted contact is
+    at most this far ahead, s (0: off, as far as the detection horizon). Its
+    velocity, and more so its acceleration, are not yet converged: predicted
+    farther out, they put obstacles that pass clear on a collision course
+    (with ``track_usable_s`` 0.5 s alone, 7 of the development set's 40 clear
+    encounters were avoided, against 3 for every other law). A young track
+    stays in every flight check, so no candidate flies into its predicted
+    path."""
 
     def __post_init__(self) -> None:
         _check_ranges(self, {
@@ -841,7 +873,10 @@ class TubeSafeParams:
             "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
             "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
             "turn_delay_s": (0.0, 2.0, True),
+            "young_track_s": (0.0, 10.0, True), "young_threat_s": (0.0, 20.0, True),
         })
+        if self.track_usable_s is not None:
+            _check_ranges(self, {"track_usable_s": (0.0, 10.0, True)})
         if self.turn_accel_mps2 is not None:
             _check_ranges(self, {"turn_accel_mps2": (0.0, 100.0, False)})
         if self.tube_step_s is not None:

@@ -5,6 +5,7 @@ All vectors are in the NED world frame (x north, y east, z down), SI units.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -45,12 +46,18 @@ class ObstacleEstimate:
         (m/s^2), NED.
     radius : float
         Bounding-sphere radius r_s, m, the safety margin included.
+    age_s : float
+        Age of the track's filter, s (``TrackSnapshot.filter_start_s``; inf,
+        the default: not a track, e.g. structure or the floor). ``tube-safe``
+        trusts the predicted course of a young track only over a short
+        horizon (``TubeSafeParams.young_threat_s``); other laws ignore it.
     """
 
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
     radius: float
+    age_s: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -141,6 +148,10 @@ class TrackSnapshot:
         track got no cluster this step).
     n_points : int
         Points in the associated cluster this step.
+    filter_start_s : float or None
+        Start of the filter that produces ``x``, s: the first detection, or
+        the restart on the first sphere fit (None: ``first_detected_s``).
+        ``usable`` counts the convergence period from it.
     """
 
     id: int
@@ -151,6 +162,7 @@ class TrackSnapshot:
     first_detected_s: float
     measured_center: np.ndarray
     n_points: int
+    filter_start_s: float | None = None
 
 
 @dataclass(frozen=True)

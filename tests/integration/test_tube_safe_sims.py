@@ -10,7 +10,7 @@ from tubeavoid.sim import simulate
 
 @pytest.mark.parametrize(
     ("name", "sep_min_m", "goal_max_s"),
-    [("sim1", 2.0, 11.5), ("sim2", 2.0, 11.0)],  # measured 2.69 m / 10.95 s, 2.47 m / 10.32 s
+    [("sim1", 2.0, 11.5), ("sim2", 2.0, 11.0)],  # measured 2.12 m / 10.07 s, 2.14 m / 10.06 s
 )
 def test_tube_safe_keeps_the_margin_in_the_paper_simulations(name, sep_min_m, goal_max_s):
     result = simulate(load_scenario(name), "tube-safe")
@@ -24,18 +24,22 @@ def test_tube_safe_keeps_the_margin_in_the_paper_simulations(name, sep_min_m, go
 
 @pytest.mark.parametrize(
     ("name", "goal_max_s"),
-    [("sim1", 10.8), ("sim2", 10.0)],  # measured 2.13 m / 10.56 s, 2.15 m / 9.71 s
+    [("sim1", 10.5), ("sim2", 10.3)],  # measured 10.07, 10.06 s; previous defaults 10.95, 10.32 s
 )
-def test_the_faster_setting_keeps_the_margin_and_arrives_sooner(name, goal_max_s):
+def test_the_defaults_arrive_sooner_than_the_previous_defaults(name, goal_max_s):
     import dataclasses
 
     scen = load_scenario(name)
-    fast = dataclasses.replace(scen.params.tube_safe, ranking="path", pass_horizon_s=5.0,
-                               clearance_slack_m=0.1, tube_step_s=0.04)
-    scen = dataclasses.replace(scen, params=dataclasses.replace(scen.params, tube_safe=fast))
+    # The defaults before the early tracks: goal ranking, slack 0.4 m, no pass
+    # horizon, the tube's step, usable tracks only.
+    old = dataclasses.replace(scen.params.tube_safe, ranking="goal", pass_horizon_s=0.0,
+                              clearance_slack_m=0.4, tube_step_s=None, track_usable_s=None)
+    previous = simulate(
+        dataclasses.replace(scen, params=dataclasses.replace(scen.params, tube_safe=old)),
+        "tube-safe").summary()
     s = simulate(scen, "tube-safe").summary()
-    default = simulate(load_scenario(name), "tube-safe").summary()
     assert s["outcome"] == "goal_reached"
-    assert s["goal_time_s"] < min(goal_max_s, default["goal_time_s"] - 0.2)
+    assert s["goal_time_s"] < goal_max_s
+    assert previous["goal_time_s"] > s["goal_time_s"]
     for ob in s["obstacles"]:
         assert ob["min_separation_m"] >= 2.0

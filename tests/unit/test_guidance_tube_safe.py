@@ -6,15 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from _synthetic_clouds import scan_spheres
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tubeavoid.avoider import Avoider
+from tubeavoid.avoider import Avoider, estimates_at
 from tubeavoid.guidance import ObstacleEstimate, TubeParams, tube_aiming_point
 from tubeavoid.guidance.registry import get_law
 from tubeavoid.guidance.selection import path_clearances
 from tubeavoid.guidance.tube_safe import TurnChecker, escape_direction, tube_safe_aiming_point
 from tubeavoid.params import AllParams, TubeSafeParams
+from tubeavoid.types import TrackerOutput, TrackSnapshot
 
 GOAL = np.array([30.0, 0.0, 0.0])
 TUBE = TubeParams()
@@ -27,19 +29,20 @@ ALL_OFF = TubeSafeParams(
 
 
 LEGACY = dict(ranking="goal", pass_horizon_s=0.0, clearance_slack_m=0.4, tube_step_s=None)
-"""The defaults (the faster setting's switches off), pinned by the tests
-written on them."""
+"""The previous defaults (the faster setting's switches off), pinned by the
+tests written on them."""
 FASTER = dict(ranking="path", pass_horizon_s=5.0, clearance_slack_m=0.1, tube_step_s=0.04)
-"""The faster setting of docs/SAFETY.md (off by default)."""
+"""The faster setting of docs/SAFETY.md, part of the defaults since the early tracks."""
 
 
-def test_defaults_keep_the_faster_setting_off():
-    # On the evaluation encounters the faster setting collided 3 times in 1000
-    # where the defaults do not (docs/SAFETY.md): it stays opt-in.
+def test_defaults_are_the_faster_setting_with_early_tracks():
+    # On the evaluation encounters (docs/SAFETY.md) the faster setting alone
+    # collided 3 times in 1000; with the early tracks, none.
     sp = TubeSafeParams()
-    assert {k: getattr(sp, k) for k in LEGACY} == LEGACY
-    fast = TubeSafeParams(**FASTER)
-    assert (fast.ranking, fast.pass_horizon_s, fast.tube_step_s) == ("path", 5.0, 0.04)
+    assert {k: getattr(sp, k) for k in FASTER} == FASTER
+    assert (sp.track_usable_s, sp.young_track_s, sp.young_threat_s) == (0.5, 1.0, 1.5)
+    legacy = TubeSafeParams(**LEGACY)
+    assert (legacy.ranking, legacy.pass_horizon_s, legacy.tube_step_s) == ("goal", 0.0, None)
 
 
 def _obs(p, v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0), radius=3.0):
@@ -277,6 +280,50 @@ def test_pipeline_options_coast_longer_and_hold_on_stale_scans():
             np.testing.assert_array_equal(outs[-1].setpoint, goal)
         out = avoider.step(0.5, np.zeros((0, 3)), pos, vel, goal)  # a scan again
         assert not out.stale and np.array_equal(out.setpoint, goal)
+
+
+def _snapshot(track_id, first_s, filter_s, usable):
+    x = np.zeros(9)
+    x[0], x[3] = 10.0, -1.0
+    return TrackSnapshot(id=track_id, x=x, P=np.eye(9), radius=3.0, usable=usable,
+                         first_detected_s=first_s, measured_center=x[:3].copy(), n_points=50,
+                         filter_start_s=filter_s)
+
+
+def test_estimates_at_adds_young_tracks_by_their_filter_age():
+    out = TrackerOutput(time_s=2.0, cl_case="CL5", n_clusters=3, tracks=(
+        _snapshot(1, 0.0, 0.0, True),   # converged
+        _snapshot(2, 1.4, 1.4, False),  # filter 0.6 s old at the scan
+        _snapshot(3, 0.2, 1.7, False),  # restarted on the sphere fit 0.3 s ago
+    ))  # fmt: skip
+    est, ids = estimates_at(out, 2.1)
+    assert ids == [1] and est[0].age_s == pytest.approx(2.1)
+    est, ids = estimates_at(out, 2.1, young_after_s=0.5)
+    assert ids == [1, 2]
+    assert est[1].age_s == pytest.approx(0.7)
+    np.testing.assert_allclose(est[1].position, [9.9, 0.0, 0.0])  # predicted 0.1 s (eq. 2)
+    est, ids = estimates_at(out, 2.1, young_after_s=0.3)
+    assert ids == [1, 2, 3] and est[2].age_s == pytest.approx(0.4)
+
+
+def test_pipeline_hands_young_tracks_to_tube_safe_only():
+    assert get_law("tube-safe").pipeline_params(AllParams()).tracking.young_tracks_after_s == 0.5
+    off = AllParams(tube_safe=TubeSafeParams(track_usable_s=None))
+    assert get_law("tube-safe").pipeline_params(off).tracking.young_tracks_after_s is None
+    for name in ("tube", "vo", "cone", "orca"):
+        assert get_law(name).pipeline_params(AllParams()).tracking.young_tracks_after_s is None
+    # In the loop: a sphere first seen at t = 0 reaches guidance at 0.5 s, not 1 s.
+    pos, vel, goal = np.zeros(3), np.array([3.0, 0.0, 0.0]), np.array([30.0, 0.0, 0.0])
+    centre = np.array([[12.0, 0.0, 0.0]])
+    first = {}
+    for name in ("tube-safe", "tube"):
+        avoider = Avoider(algorithm=name)
+        for k in range(25):
+            pts, _ = scan_spheres(pos, centre, np.array([1.0]))
+            if avoider.step(0.05 * k, pts, pos, vel, goal).estimates:
+                first[name] = round(0.05 * k, 2)
+                break
+    assert first == {"tube-safe": 0.5, "tube": 1.0}
 
 
 def _turn_checker(r, v, cand, obstacles, accel, delay):
@@ -562,3 +609,41 @@ def test_fallback_with_a_turn_model_takes_the_largest_exact_clearance(seed):
         best = int(near[np.argmin(keys[near])])
         assert res.index == best and res.clearance == clear[best]
     assert found >= 3  # cases where only the turn rejects some candidates
+
+
+def _young(o, age_s):
+    return ObstacleEstimate(o.position, o.velocity, o.acceleration, o.radius, age_s=age_s)
+
+
+def test_a_young_track_threatens_only_when_its_contact_is_near():
+    """A sphere at rest on the goal line: contact (eq. 4, r_s 3 m) at
+    (12 - 3) / 3.4 = 2.6 s, beyond the 1.5 s a young track's course is trusted
+    for; at 6 m ahead, 0.9 s, within it. A converged track is a threat either way."""
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    sp = TubeSafeParams()
+    far, near = _obs((12.0, 0.0, 0.0)), _obs((6.0, 0.0, 0.0))
+    assert tube_safe_aiming_point(r, v, GOAL, [far], params=TUBE, safe=sp).avoid
+    assert not tube_safe_aiming_point(r, v, GOAL, [_young(far, 0.6)], params=TUBE, safe=sp).avoid
+    d = tube_safe_aiming_point(r, v, GOAL, [_young(near, 0.6)], params=TUBE, safe=sp)
+    assert d.avoid and d.threat_indices == (0,) and 0.0 < d.t1[0] <= sp.young_threat_s
+    # Old enough (young_track_s), or the rule off: the far sphere is a threat.
+    assert tube_safe_aiming_point(r, v, GOAL, [_young(far, 1.0)], params=TUBE, safe=sp).avoid
+    off = TubeSafeParams(young_threat_s=0.0)
+    assert tube_safe_aiming_point(r, v, GOAL, [_young(far, 0.6)], params=TUBE, safe=off).avoid
+
+
+def test_a_young_track_that_is_no_threat_still_prunes_candidates():
+    """A converged threat ahead; a young sphere at rest where the choice without
+    it would fly. The young one is no threat (not on the flight to the goal),
+    but the flight chosen with it clears its r_s."""
+    r, v = np.zeros(3), np.array([SPEED, 0.0, 0.0])
+    sp = TubeSafeParams()
+    threat = _obs((15.0, 0.0, 0.0), (0.0, 0.0, 0.0), radius=3.0)
+    d1 = tube_safe_aiming_point(r, v, GOAL, [threat], params=TUBE, safe=sp)
+    assert d1.avoid and d1.threat_indices == (0,)
+    young = _young(_obs(tuple(d1.aiming_point), radius=2.5), 0.6)
+    d2 = tube_safe_aiming_point(r, v, GOAL, [threat, young], params=TUBE, safe=sp)
+    assert d2.avoid and d2.threat_indices == (0,)
+    P, V, A, R = _arrays([young])
+    assert path_clearances(r, d1.aiming_point[None], P, V, A, R, SPEED, 0.05)[0] <= 0.0
+    assert path_clearances(r, d2.aiming_point[None], P, V, A, R, SPEED, 0.05)[0] > 0.0

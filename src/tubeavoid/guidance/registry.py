@@ -116,12 +116,14 @@ def _bind_tube_safe(params: AllParams) -> BoundLaw:
 
 
 def _tube_safe_pipeline(params: AllParams) -> AllParams:
-    """Coast occluded tracks longer and hold on stale scans (TubeSafeParams)."""
+    """Coast occluded tracks longer, use tracks earlier and hold on stale
+    scans (TubeSafeParams)."""
     safe, tr = params.tube_safe, params.tracking
     tracking = dataclasses.replace(
         tr,
         max_coast_s=max(tr.max_coast_s, safe.occlusion_coast_s),
         stale_scan_hold_s=safe.stale_scan_hold_s,
+        young_tracks_after_s=safe.track_usable_s,
     )
     return dataclasses.replace(params, tracking=tracking)
 

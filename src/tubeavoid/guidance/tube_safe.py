@@ -312,6 +312,12 @@ def tube_safe_aiming_point(
             horizon = min(prm.detect_horizon, dist / speed)
             t1_goal = first_collision_times(r, v_goal, P, V, A, R, prm.detect_step, horizon)
             t1_all = np.fmin(t1_all, t1_goal)
+    if sp.young_threat_s > 0.0:
+        # A young track's course is trusted only over a short horizon; it stays
+        # in every flight check below.
+        young = np.array([o.age_s < sp.young_track_s for o in obstacles])
+        if young.any():
+            t1_all = np.where(young & (t1_all > sp.young_threat_s), np.inf, t1_all)
     threat = np.flatnonzero(np.isfinite(t1_all))
     if threat.size == 0:
         return GuidanceDecision(avoid=False, aiming_point=None)

@@ -410,6 +410,7 @@ class TrackManager:
                 first_detected_s=t.first_detected_s,
                 measured_center=_frozen(t.center),
                 n_points=int(t.n_points),
+                filter_start_s=t.filter_start_s,
             )
             for t in sorted(kept, key=lambda t: t.id)
         )
