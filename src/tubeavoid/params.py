@@ -739,8 +739,8 @@ class TubeSafeParams:
     0.05), the development encounters (seed 11, 0-199) gave, for slack 0 / 0.1
     / 0.15 / 0.2 / 0.3 / 0.4 m, runs below the 2 m margin 17 / 8 / 5 / 1 / 2 /
     2 of 183 collision courses and median time overhead 0.60 / 0.64 / 0.68 /
-    0.68 / 0.73 / 0.76 s (vo 0.65 s); docs/SAFETY.md has the faster setting's
-    evaluation."""
+    0.68 / 0.73 / 0.76 s (vo 0.65 s). 0.1 m by default since the early tracks
+    (``track_usable_s``; 0.4 m before): docs/SAFETY.md."""
     slack_fraction: float = 1.0
     """The slack of obstacle j is at most this fraction of the vehicle's
     clearance c_j from its r_s now, less 1 cm, so the vehicle is never inside
@@ -778,12 +778,13 @@ class TubeSafeParams:
     0.4 m, 2 of 183 collision courses below 2 m either way); the faster
     setting (this, ranking "path", slack 0.1 m, ``tube_step_s`` 0.04) 0.64 s,
     0.84 s without the horizon; vo 0.65 s. The ranking "goal" with it: 0.95 s.
-    Off by default: on the 1000 evaluation encounters (seed 2026) the faster
-    setting's 0.60 s beat vo's 0.62 s, but it collided in 3 eight-obstacle
-    encounters where the defaults collide in none (docs/SAFETY.md)."""
+    On by default since the early tracks (``track_usable_s``): without them,
+    the faster setting collided in 3 eight-obstacle encounters of the 1000
+    evaluation encounters (seed 2026), with them in none (docs/SAFETY.md)."""
     tube_step_s: float | None = 0.04
-    """Step of the sweep along the tube, s; None (the default): the tube's t_p
-    (``TubeParams.tube_step``, 0.025 s). The faster setting's 0.04 s keeps
+    """Step of the sweep along the tube, s; None: the tube's t_p
+    (``TubeParams.tube_step``, 0.025 s). The faster setting's 0.04 s (the
+    default) keeps
     its decision at 3 threats at 1.37-1.47 times a tube decision (ranking
     "path" and ``pass_horizon_s`` 5 check longer flights: at 0.025 s they
     cost 2.0-2.1 times). At 0.05 s the circles are 0.1-0.24 m apart along the
@@ -798,7 +799,7 @@ class TubeSafeParams:
     arrival time times v_avg) or "heading" (angle between the candidate's and
     the goal's directions: the least deviation first, as velocity obstacles
     do). "path" and "heading" take short detours only with ``pass_horizon_s``.
-    "goal" by default (the faster setting's "path": see ``pass_horizon_s``).
+    "path" by default (with ``pass_horizon_s``; "goal" before the early tracks).
     The tube's "goal" ranking takes the candidate nearest the goal, a wide
     detour around the swept tube (median path overhead 2.7 m on the
     development encounters' collision courses, against 1.3 m for vo); with

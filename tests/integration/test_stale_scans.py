@@ -52,7 +52,7 @@ def _fly(algorithm: str, burst: tuple[float, float], duration_s: float = 8.0):
 def test_without_the_burst_both_pass_clear(algorithm):
     seps, stale, _ = _fly(algorithm, (99.0, 99.0))
     assert not any(stale.values())
-    assert seps.min() > 1.5  # tube 1.60 m, tube-safe 2.44 m measured
+    assert seps.min() > 1.5  # tube 1.60 m, tube-safe 2.27 m measured
 
 
 def test_a_scan_dropout_burst_makes_tube_safe_hold():

@@ -6,9 +6,9 @@ that *just* clears r_s, its escape crawls, and its flight check ignores the
 vehicle's current velocity. ``tube-safe`` keeps the tube's idea (candidates on
 the swept bounding spheres, ranked, the first that passes a flight check, eqs.
 12-14) and changes, each switchable in :class:`~tubeavoid.params.TubeSafeParams`
-for the ablation (the ranking too: eq. 11's distance to the goal by default,
-or, in the faster setting with the pass horizon below, the length of the
-flight through the candidate to the goal, ``ranking = "path"``):
+for the ablation (the ranking too: by default the length of the flight
+through the candidate to the goal, ``ranking = "path"``, with the pass
+horizon below; eq. 11's distance to the goal is the tube's, "goal"):
 
 * **Clearance slack** (``clearance_slack_m``). The tube is built on, and every
   flight checked against, spheres of radius ``r_s + s_j`` with
@@ -49,11 +49,11 @@ flight through the candidate to the goal, ``ranking = "path"``):
   no candidate passes ("best_exit"): the least-bad tube candidate is often
   next to the vehicle, which then stops in the obstacles' way.
 
-* **Pass horizon** (``pass_horizon_s``; off by default, 5 s in the faster
-  setting: ``pass_horizon_s = 5``, ``ranking = "path"``,
-  ``clearance_slack_m = 0.1``, ``tube_step_s = 0.04``, which on the 1000
-  evaluation encounters beat vo's median time overhead but collided 3 times
-  where the defaults do not, docs/SAFETY.md). Every candidate nearer
+* **Pass horizon** (``pass_horizon_s``, 5 s; with ``ranking = "path"``,
+  ``clearance_slack_m = 0.1`` and ``tube_step_s = 0.04`` the "faster
+  setting", opt-in in the last release, where it collided 3 times in the
+  1000 evaluation encounters without the early tracks below, and is the
+  default with them, docs/SAFETY.md). Every candidate nearer
   than ``v_avg * pass_horizon_s`` (at most the goal's distance) is moved out
   along its own direction to that distance, like the look-ahead: the checked
   flight then covers the threats' passage, not only the way to a point in
@@ -64,15 +64,25 @@ flight through the candidate to the goal, ``ranking = "path"``):
   length (the least-time detour), and the vehicle no longer flies the tube's
   wide detour to the candidate nearest the goal. With ``ranking = "path"`` the
   flight lengths and their keys are computed in the compiled candidate pass.
-* **Tube step** (``tube_step_s``; None, the default: the tube's t_p). The
+* **Tube step** (``tube_step_s``, 0.04 s; None: the tube's t_p). The
   faster setting samples the swept tube every 0.04 s instead of 0.025 s:
   circles 0.08-0.2 m apart along the tube, still about four times denser than
   around each circle (15 degrees, 0.6 m at r_s = 2.4 m), for 0.6 of the
   candidates: what pays for the longer checked flights of the pass horizon.
 
+* **Early tracks** (``track_usable_s`` 0.5 s, ``young_threat_s`` 1.5 s).
+  A track reaches guidance after the paper's 1 s convergence period; an
+  obstacle hidden in pieces by a nearer one starts a new track at each
+  reappearance and may never reach it (the multi-obstacle collisions of every
+  law on the development encounters). The pipeline also hands this law the
+  tracks whose filter is 0.5 s old, marked young by their ``age_s``. A young
+  track is a threat (eq. 4) only while its contact is at most
+  ``young_threat_s`` ahead, since its unconverged course, predicted farther,
+  puts clear obstacles on a collision course; it stays in every flight check.
+
 Tracking and stale-data options of the same dataclass (longer coasting of
-occluded tracks, the stale-scan hold) act in the onboard pipeline, set by the
-registry for this law (:mod:`tubeavoid.guidance.registry`).
+occluded tracks, the early tracks, the stale-scan hold) act in the onboard
+pipeline, set by the registry for this law (:mod:`tubeavoid.guidance.registry`).
 """
 
 from __future__ import annotations
