@@ -28,7 +28,7 @@ _OFF = {
     "min_lookahead_s": 0.0, "full_speed_escape": False, "turn_check": False,
     "occlusion_coast_s": 0.0, "stale_scan_hold_s": 0.0,
     "ranking": "goal", "pass_horizon_s": 0.0, "tube_step_s": None,
-    "track_usable_s": None, "young_threat_s": 0.0,
+    "track_usable_s": 0.0, "young_threat_s": 0.0,
 }  # fmt: skip
 _ON = {
     "clearance_slack_m": 0.1, "goal_path_threats": True, "min_lookahead_s": 1.5,
@@ -38,7 +38,7 @@ _ON = {
 }  # fmt: skip
 """The changes on by default (the stale-scan hold acts only on lost scans, none here)."""
 PREVIOUS = {"ranking": "goal", "pass_horizon_s": 0.0, "clearance_slack_m": 0.4,
-            "tube_step_s": None, "track_usable_s": None}
+            "tube_step_s": None, "track_usable_s": 0.0}
 """The defaults before the early tracks (goal ranking, slack 0.4 m, no pass horizon)."""
 VARIANTS: dict[str, tuple[str, dict]] = {
     "tube (the paper)": ("tube", {}),

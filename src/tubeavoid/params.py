@@ -783,9 +783,9 @@ class TubeSafeParams:
     evaluation encounters (seed 2026), with them in none (docs/SAFETY.md)."""
     tube_step_s: float | None = 0.04
     """Step of the sweep along the tube, s; None: the tube's t_p
-    (``TubeParams.tube_step``, 0.025 s). The faster setting's 0.04 s (the
-    default) keeps
-    its decision at 3 threats at 1.37-1.47 times a tube decision (ranking
+    (``TubeParams.tube_step``, 0.025 s; in a scenario file, write 0.025).
+    The faster setting's 0.04 s (the default) keeps its decision at 3
+    threats at 1.28-1.47 times a tube decision (ranking
     "path" and ``pass_horizon_s`` 5 check longer flights: at 0.025 s they
     cost 2.0-2.1 times). At 0.05 s the circles are 0.1-0.24 m apart along the
     tube (2-5 m/s), still four times denser than around a circle, for half
@@ -841,10 +841,10 @@ class TubeSafeParams:
     """With no scan for this long, hold position (brake) instead of flying on
     old tracks, s (0: off; after PX4's collision prevention, which brakes on
     stale range data): six lost scans at 20 Hz."""
-    track_usable_s: float | None = 0.5
+    track_usable_s: float = 0.5
     """Filter age from which this law also gets tracks that are not yet
     usable (the tracker's ``convergence_time_s``, the paper's 1 s), as young
-    estimates, s (None: usable tracks only; ``TrackingParams.
+    estimates, s (0: off, usable tracks only; ``TrackingParams.
     young_tracks_after_s`` for this law's pipeline; the tracker is
     unchanged). An obstacle that comes out from behind a nearer one a few
     metres away is invisible for the whole convergence period: in the
@@ -875,9 +875,8 @@ class TubeSafeParams:
             "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
             "turn_delay_s": (0.0, 2.0, True),
             "young_track_s": (0.0, 10.0, True), "young_threat_s": (0.0, 20.0, True),
+            "track_usable_s": (0.0, 10.0, True),
         })
-        if self.track_usable_s is not None:
-            _check_ranges(self, {"track_usable_s": (0.0, 10.0, True)})
         if self.turn_accel_mps2 is not None:
             _check_ranges(self, {"turn_accel_mps2": (0.0, 100.0, False)})
         if self.tube_step_s is not None:

@@ -33,7 +33,7 @@ def test_the_defaults_arrive_sooner_than_the_previous_defaults(name, goal_max_s)
     # The defaults before the early tracks: goal ranking, slack 0.4 m, no pass
     # horizon, the tube's step, usable tracks only.
     old = dataclasses.replace(scen.params.tube_safe, ranking="goal", pass_horizon_s=0.0,
-                              clearance_slack_m=0.4, tube_step_s=None, track_usable_s=None)
+                              clearance_slack_m=0.4, tube_step_s=None, track_usable_s=0.0)
     previous = simulate(
         dataclasses.replace(scen, params=dataclasses.replace(scen.params, tube_safe=old)),
         "tube-safe").summary()

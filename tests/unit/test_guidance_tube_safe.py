@@ -308,7 +308,7 @@ def test_estimates_at_adds_young_tracks_by_their_filter_age():
 
 def test_pipeline_hands_young_tracks_to_tube_safe_only():
     assert get_law("tube-safe").pipeline_params(AllParams()).tracking.young_tracks_after_s == 0.5
-    off = AllParams(tube_safe=TubeSafeParams(track_usable_s=None))
+    off = AllParams(tube_safe=TubeSafeParams(track_usable_s=0.0))
     assert get_law("tube-safe").pipeline_params(off).tracking.young_tracks_after_s is None
     for name in ("tube", "vo", "cone", "orca"):
         assert get_law(name).pipeline_params(AllParams()).tracking.young_tracks_after_s is None

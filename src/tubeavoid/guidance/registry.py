@@ -123,7 +123,7 @@ def _tube_safe_pipeline(params: AllParams) -> AllParams:
         tr,
         max_coast_s=max(tr.max_coast_s, safe.occlusion_coast_s),
         stale_scan_hold_s=safe.stale_scan_hold_s,
-        young_tracks_after_s=safe.track_usable_s,
+        young_tracks_after_s=safe.track_usable_s if safe.track_usable_s > 0.0 else None,
     )
     return dataclasses.replace(params, tracking=tracking)
 
