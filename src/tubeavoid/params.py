@@ -846,12 +846,13 @@ class TubeSafeParams:
     usable (the tracker's ``convergence_time_s``, the paper's 1 s), as young
     estimates, s (0: off, usable tracks only; ``TrackingParams.
     young_tracks_after_s`` for this law's pipeline; the tracker is
-    unchanged). An obstacle that comes out from behind a nearer one a few
-    metres away is invisible for the whole convergence period: in the
-    multi-obstacle encounters of the development set most collisions of every
-    law came that way, with no avoidance before contact. Ten scans (0.5 s)
-    give the constant-acceleration filter a usable velocity; its still noisy
-    course is trusted only over a short horizon (``young_threat_s``)."""
+    unchanged). An obstacle that a nearer one hides in pieces starts a new
+    track at each reappearance, and each gap ends the track before it
+    converges: the multi-obstacle collisions traced on the development
+    encounters came that way, every law alike (docs/SAFETY.md). Ten scans
+    (0.5 s) give the constant-acceleration filter a usable velocity; its
+    still noisy course is trusted only over a short horizon
+    (``young_threat_s``)."""
     young_track_s: float = 1.0
     """A track is young until its filter is this old, s (the paper's
     convergence period, ``TrackingParams.convergence_time_s``: the young
@@ -861,8 +862,9 @@ class TubeSafeParams:
     at most this far ahead, s (0: off, as far as the detection horizon). Its
     velocity, and more so its acceleration, are not yet converged: predicted
     farther out, they put obstacles that pass clear on a collision course
-    (with ``track_usable_s`` 0.5 s alone, 7 of the development set's 40 clear
-    encounters were avoided, against 3 for every other law). A young track
+    (without this limit, 7 of the development set's 40 clear encounters,
+    seed 11, 0-399, were avoided, against 3 with it and for every other
+    law; median time overhead 0.54 s against 0.61 s). A young track
     stays in every flight check, so no candidate flies into its predicted
     path."""
 
