@@ -853,10 +853,11 @@ class TubeSafeParams:
     (0.5 s) give the constant-acceleration filter a usable velocity; its
     still noisy course is trusted only over a short horizon
     (``young_threat_s``)."""
-    young_track_s: float = 1.0
-    """A track is young until its filter is this old, s (the paper's
-    convergence period, ``TrackingParams.convergence_time_s``: the young
-    estimates are those that ``track_usable_s`` adds)."""
+    young_track_s: float | None = None
+    """A track is young until its filter is this old, s; None (the default):
+    the tracker's ``TrackingParams.convergence_time_s`` (the paper's 1 s), so
+    that the young estimates are exactly those that ``track_usable_s`` adds
+    (filled in by :meth:`resolved` from the run's tracking parameters)."""
     young_threat_s: float = 1.5
     """A young track is a threat (eq. 4) only while its predicted contact is
     at most this far ahead, s (0: off, as far as the detection horizon). Its
@@ -876,13 +877,15 @@ class TubeSafeParams:
             "escape_horizon_s": _POS, "escape_settle_s": _NONNEG,
             "occlusion_coast_s": (0.0, 10.0, True), "stale_scan_hold_s": (0.0, 10.0, True),
             "turn_delay_s": (0.0, 2.0, True),
-            "young_track_s": (0.0, 10.0, True), "young_threat_s": (0.0, 20.0, True),
+            "young_threat_s": (0.0, 20.0, True),
             "track_usable_s": (0.0, 10.0, True),
         })
         if self.turn_accel_mps2 is not None:
             _check_ranges(self, {"turn_accel_mps2": (0.0, 100.0, False)})
         if self.tube_step_s is not None:
             _check_ranges(self, {"tube_step_s": (0.0, 10.0, False)})
+        if self.young_track_s is not None:
+            _check_ranges(self, {"young_track_s": (0.0, 10.0, True)})
         _check_int(self, "escape_directions")
         if self.escape_directions < 6:
             raise ValueError("TubeSafeParams.escape_directions must be >= 6")
@@ -902,14 +905,29 @@ class TubeSafeParams:
             return self.turn_accel_mps2
         return self.resolved().turn_accel_mps2
 
-    def resolved(self, control: ControllerParams | None = None) -> TubeSafeParams:
+    @property
+    def young_age_s(self) -> float:
+        """Filter age below which a track is young, s: ``young_track_s``, or the
+        default tracker's convergence period when None (see :meth:`resolved`)."""
+        if self.young_track_s is not None:  # resolved: no copy on the decision path
+            return self.young_track_s
+        return TrackingParams().convergence_time_s
+
+    def resolved(
+        self, control: ControllerParams | None = None, tracking: TrackingParams | None = None
+    ) -> TubeSafeParams:
         """A copy with ``turn_accel_mps2`` filled in from ``control``'s tilt
-        limit (default: the default controller) when it follows the vehicle."""
+        limit (default: the default controller) when it follows the vehicle,
+        and ``young_track_s`` from ``tracking``'s convergence period (default:
+        the default tracker) when it follows the tracker."""
         c = ControllerParams() if control is None else control
         a = self.turn_accel_mps2
         if a is None:
             a = GRAVITY_MPS2 * math.tan(math.radians(c.max_tilt_deg))
-        return dataclasses.replace(self, turn_accel_mps2=a)
+        young = self.young_track_s
+        if young is None:
+            young = (TrackingParams() if tracking is None else tracking).convergence_time_s
+        return dataclasses.replace(self, turn_accel_mps2=a, young_track_s=young)
 
 
 @dataclass(frozen=True)

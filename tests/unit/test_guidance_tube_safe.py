@@ -15,7 +15,7 @@ from tubeavoid.guidance import ObstacleEstimate, TubeParams, tube_aiming_point
 from tubeavoid.guidance.registry import get_law
 from tubeavoid.guidance.selection import path_clearances
 from tubeavoid.guidance.tube_safe import TurnChecker, escape_direction, tube_safe_aiming_point
-from tubeavoid.params import AllParams, TubeSafeParams
+from tubeavoid.params import AllParams, TrackingParams, TubeSafeParams
 from tubeavoid.types import TrackerOutput, TrackSnapshot
 
 GOAL = np.array([30.0, 0.0, 0.0])
@@ -40,7 +40,12 @@ def test_defaults_are_the_faster_setting_with_early_tracks():
     # collided 3 times in 1000; with the early tracks, none.
     sp = TubeSafeParams()
     assert {k: getattr(sp, k) for k in FASTER} == FASTER
-    assert (sp.track_usable_s, sp.young_track_s, sp.young_threat_s) == (0.5, 1.0, 1.5)
+    assert (sp.track_usable_s, sp.young_age_s, sp.young_threat_s) == (0.5, 1.0, 1.5)
+    assert sp.resolved().young_track_s == 1.0
+    # Young means "not yet usable by the run's tracker": it follows its period.
+    slow = TrackingParams(convergence_time_s=2.0)
+    assert sp.resolved(tracking=slow).young_track_s == 2.0
+    assert TubeSafeParams(young_track_s=0.8).resolved(tracking=slow).young_track_s == 0.8
     legacy = TubeSafeParams(**LEGACY)
     assert (legacy.ranking, legacy.pass_horizon_s, legacy.tube_step_s) == ("goal", 0.0, None)
 

@@ -107,7 +107,7 @@ def _bind_cone(params: AllParams) -> BoundLaw:
 
 def _bind_tube_safe(params: AllParams) -> BoundLaw:
     prm = _tube_params(params)
-    safe = params.tube_safe.resolved(params.control)
+    safe = params.tube_safe.resolved(params.control, params.tracking)
 
     def tube_safe(p, v, g, obstacles):
         return tube_safe_aiming_point(p, v, g, obstacles, params=prm, safe=safe)

@@ -125,7 +125,8 @@ __all__ = ["TurnChecker", "escape_direction", "sphere_directions", "tube_safe_ai
 @lru_cache(maxsize=1)
 def _default_safe() -> TubeSafeParams:
     """The default :class:`TubeSafeParams`, resolved against the default
-    controller (its turn acceleration), built and validated once (frozen)."""
+    controller (its turn acceleration) and tracker (its convergence period),
+    built and validated once (frozen)."""
     return TubeSafeParams().resolved()
 
 
@@ -325,7 +326,8 @@ def tube_safe_aiming_point(
     if sp.young_threat_s > 0.0:
         # A young track's course is trusted only over a short horizon; it stays
         # in every flight check below.
-        young = np.array([o.age_s < sp.young_track_s for o in obstacles])
+        young_age = sp.young_age_s
+        young = np.array([o.age_s < young_age for o in obstacles])
         if young.any():
             t1_all = np.where(young & (t1_all > sp.young_threat_s), np.inf, t1_all)
     threat = np.flatnonzero(np.isfinite(t1_all))
