@@ -361,3 +361,27 @@ def test_squared_limit_is_the_exact_sqrt_threshold():
     for c in cuts:
         s = clustering._squared_limit(float(c))
         assert math.sqrt(s) <= c < math.sqrt(math.nextafter(s, math.inf))
+
+
+@pytest.mark.parametrize("beyond", [False, True])
+def test_dense_cells_joined_by_their_last_pair(beyond):
+    """Two dense cells (200 points each, more than one counted chunk) whose
+    only pair within the cutoff is the last point of each: the cells are
+    linked exactly when that pair is (a tie at the cutoff links; one step
+    beyond does not)."""
+    rng = np.random.default_rng(3)
+    a = rng.uniform(0.0, 0.05, (200, 3))
+    b = rng.uniform(0.0, 0.05, (200, 3)) + [0.6, 0.0, 0.0]
+    a[-1] = [0.1, 0.025, 0.025]
+    b[-1] = [0.5, 0.025, 0.025]  # pdist 0.4 exactly (0.5 - 0.1 rounds to 0.4)
+    if beyond:
+        b[-1, 0] = math.nextafter(0.5, 1.0)
+    x = np.vstack([a, b])
+    d_last = pdist(x[[199, 399]])[0]
+    assert (d_last > CUT) if beyond else (d_last == CUT)
+    others = np.linalg.norm(x[:200, None, :] - x[None, 200:, :], axis=2)
+    others[199, 199] = np.inf
+    assert others.min() > CUT + 0.04
+    labels = cluster_points(x, CUT)
+    assert labels.max() + 1 == (2 if beyond else 1)
+    assert same_partition(labels, scipy_labels(x, CUT))

@@ -82,6 +82,9 @@ _DEFER_PAIRS = 64
 """Point pairs (n_a * n_b) of two fine cells two apart above which their test
 waits until all other candidate pairs are done: by then dense surfaces are
 mostly one component and the test is skipped."""
+_LINK_CHUNK = 64
+"""Points of the inner cell whose distances :func:`_cells_linked` counts
+together before it looks for a link (one vectorised pass)."""
 _RADIX_BITS = 12
 """Widest digit of the LSD radix sort (4096 buckets: fits in L1 cache)."""
 
@@ -194,6 +197,19 @@ def _find(parent: np.ndarray, a: int) -> int:
     return a
 
 
+@njit(cache=True, inline="always")
+def _union(parent: np.ndarray, a: int, b: int, ra: int, rb: int) -> int:
+    """Join the components of nodes a and b (roots ra != rb); returns the new
+    root, the smaller of the two. a and b then point at it directly. A node's
+    parent is never above the node (true of roots, of halved paths and of
+    these links), so roots can be read in one pass in index order."""
+    root = min(ra, rb)
+    parent[max(ra, rb)] = root
+    parent[a] = root
+    parent[b] = root
+    return root
+
+
 @njit(cache=True)
 def _radix_order(key: np.ndarray, n_keys: int):
     """Stable sort of non-negative int64 keys below ``n_keys``: (order, sorted keys)."""
@@ -270,25 +286,36 @@ def _boxes_near(box: np.ndarray, a: int, b: int, lim2: float) -> bool:
 
 
 @njit(cache=True)
-def _cells_linked(sp: np.ndarray, start: np.ndarray, box: np.ndarray, a: int, b: int, lim2):
+def _cells_linked(sx, sy, sz, start: np.ndarray, box: np.ndarray, a: int, b: int, lim2):
     """Is some point pair of fine cells a and b within the cutoff (pdist formula)?
 
-    Points of a farther than the cutoff from b's box are skipped (exact, as in
-    :func:`_boxes_near`); the first pair found ends the search."""
+    ``sx, sy, sz``: the sorted points' coordinates. The larger cell is the
+    inner loop, counted in chunks of :data:`_LINK_CHUNK` points (an integer
+    count vectorises, an early exit per pair does not); points of the outer
+    cell farther than the cutoff from the inner one's box are skipped
+    (exact, as in :func:`_boxes_near`); the first chunk with a pair in reach
+    ends the search."""
+    if start[a + 1] - start[a] > start[b + 1] - start[b]:
+        a, b = b, a
+    j0 = start[b]
+    j1 = start[b + 1]
     for i in range(start[a], start[a + 1]):
-        x, y, z = sp[i, 0], sp[i, 1], sp[i, 2]
+        x, y, z = sx[i], sy[i], sz[i]
         gx = max(box[b, 0] - x, x - box[b, 3], 0.0)
         gy = max(box[b, 1] - y, y - box[b, 4], 0.0)
         gz = max(box[b, 2] - z, z - box[b, 5], 0.0)
         if gx * gx + gy * gy + gz * gz > lim2:
             continue
-        for j in range(start[b], start[b + 1]):
-            dx = x - sp[j, 0]
-            dy = y - sp[j, 1]
-            dz = z - sp[j, 2]
-            # Summation order of scipy's pdist kernel: ((dx^2 + dy^2) + dz^2);
-            # <= lim2 is exactly sqrt(...) <= cutoff.
-            if dx * dx + dy * dy + dz * dz <= lim2:
+        for c0 in range(j0, j1, _LINK_CHUNK):
+            n_in = 0
+            for j in range(c0, min(c0 + _LINK_CHUNK, j1)):
+                dx = x - sx[j]
+                dy = y - sy[j]
+                dz = z - sz[j]
+                # Summation order of scipy's pdist kernel: ((dx^2 + dy^2) +
+                # dz^2); <= lim2 is exactly sqrt(...) <= cutoff.
+                n_in += dx * dx + dy * dy + dz * dz <= lim2
+            if n_in > 0:
                 return True
     return False
 
@@ -364,7 +391,9 @@ def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
     cstart = np.empty(n_coarse + 1, dtype=np.int64)
     ckey = np.empty(n_coarse, dtype=np.int64)
     cell_of = np.empty(n, dtype=np.int64)
-    sp = np.empty((n, 3))
+    sx = np.empty(n)
+    sy = np.empty(n)
+    sz = np.empty(n)
     f = -1
     c = -1
     for t in range(n):
@@ -381,18 +410,32 @@ def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
                 box[f, ax] = p[i, ax]
                 box[f, 3 + ax] = p[i, ax]
         cell_of[i] = f
+        sx[t] = p[i, 0]
+        sy[t] = p[i, 1]
+        sz[t] = p[i, 2]
         for ax in range(3):
             v = p[i, ax]
-            sp[t, ax] = v
             box[f, ax] = min(box[f, ax], v)
             box[f, 3 + ax] = max(box[f, 3 + ax], v)
     start[n_fine] = n
     cstart[n_coarse] = n_fine
+    # Point bounding boxes of the coarse cells.
+    cbox = np.empty((n_coarse, 6))
+    for c in range(n_coarse):
+        f0 = cstart[c]
+        for ax in range(6):
+            cbox[c, ax] = box[f0, ax]
+        for f in range(f0 + 1, cstart[c + 1]):
+            for ax in range(3):
+                cbox[c, ax] = min(cbox[c, ax], box[f, ax])
+                cbox[c, 3 + ax] = max(cbox[c, 3 + ax], box[f, 3 + ax])
 
-    # 2. Neighbouring coarse cell pairs: merge join of the sorted coarse keys
-    # with themselves shifted by each forward row's offset. The advance is
-    # branch-free and candidates are written unconditionally (counted only
-    # when in the window): the sparse case is bound by this loop.
+    # 2. Neighbouring coarse cell pairs whose boxes are within the cutoff:
+    # merge join of the sorted coarse keys with themselves shifted by each
+    # forward row's offset. The advance is branch-free and candidates are
+    # written unconditionally (counted only when in the window and near): the
+    # sparse case is bound by this loop (in sparse clouds most neighbouring
+    # coarse cells are farther apart than the cutoff).
     # At most 13 forward neighbours per coarse cell (untouched capacity is free).
     pair_a = np.empty(13 * n_coarse, dtype=np.int32)
     pair_b = np.empty(13 * n_coarse, dtype=np.int32)
@@ -424,7 +467,7 @@ def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
                 pair_a[n_pairs] = a
                 pair_b[n_pairs] = q
                 pair_d[n_pairs] = r * 3 + ckey[q] - x + d_lo + 1
-                n_pairs += 1
+                n_pairs += _boxes_near(cbox, a, q, lim2)
                 q += 1
 
     # 3. Union-find over fine cells (cliques): fine cells one apart first (within
@@ -438,9 +481,8 @@ def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
                 if not _boxes_near(box, fa, fb, lim2):
                     continue
                 rb = _find(parent, fb)
-                if ra != rb and _cells_linked(sp, start, box, fa, fb, lim2):
-                    parent[max(ra, rb)] = min(ra, rb)
-                    ra = min(ra, rb)
+                if ra != rb and _cells_linked(sx, sy, sz, start, box, fa, fb, lim2):
+                    ra = _union(parent, fa, fb, ra, rb)
     # A coarse cell all of whose fine cells share a root is "unified" (uni =
     # one of them): a pair of unified coarse cells in one component is
     # skipped whole, and one link joins it whole.
@@ -461,6 +503,18 @@ def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
     for t in range(n_pairs):
         a = pair_a[t]
         b = pair_b[t]
+        fa = cstart[a]
+        fb = cstart[b]
+        if (cstart[a + 1] - fa == 1 and cstart[b + 1] - fb == 1
+                and start[fa + 1] - start[fa] == 1 and start[fb + 1] - start[fb] == 1):
+            # Two single points: their boxes are the points, and the box
+            # test that kept the pair is then pdist's own (|g| = |d|, the
+            # same sum): linked.
+            ra = _find(parent, fa)
+            rb = _find(parent, fb)
+            if ra != rb:
+                _union(parent, fa, fb, ra, rb)
+            continue
         whole = uni[a] >= 0 and uni[b] >= 0
         several = (cstart[a + 1] - cstart[a]) * (cstart[b + 1] - cstart[b]) > 1
         if several and whole and _find(parent, uni[a]) == _find(parent, uni[b]):
@@ -501,22 +555,25 @@ def _single_linkage(p: np.ndarray, cutoff: float, lim2: float) -> np.ndarray:
                 def_a[n_def] = fa
                 def_b[n_def] = fb
                 n_def += 1
-            elif _cells_linked(sp, start, box, fa, fb, lim2):
-                parent[max(ra, rb)] = min(ra, rb)
+            elif _cells_linked(sx, sy, sz, start, box, fa, fb, lim2):
+                _union(parent, fa, fb, ra, rb)
                 if whole:
                     break
     for t in range(n_def):
         ra = _find(parent, def_a[t])
         rb = _find(parent, def_b[t])
-        if ra != rb and _cells_linked(sp, start, box, def_a[t], def_b[t], lim2):
-            parent[max(ra, rb)] = min(ra, rb)
+        if ra != rb and _cells_linked(sx, sy, sz, start, box, def_a[t], def_b[t], lim2):
+            _union(parent, def_a[t], def_b[t], ra, rb)
 
-    # Labels in order of each cluster's first row.
+    # Roots in one pass (a parent never follows its child: see _union), then
+    # labels in order of each cluster's first row.
+    for f in range(n_fine):
+        parent[f] = parent[parent[f]]
     lab_of_root = np.full(n_fine, -1, dtype=np.int64)
     out = np.empty(n, dtype=np.int64)
     n_lab = 0
     for i in range(n):
-        r = _find(parent, cell_of[i])
+        r = parent[cell_of[i]]
         if lab_of_root[r] < 0:
             lab_of_root[r] = n_lab
             n_lab += 1
