@@ -20,12 +20,16 @@ Algorithm: one compiled path (numba), no N^2 distance matrix.
 2. Neighbouring coarse cells are found by a merge join of the sorted coarse
    keys with themselves shifted by the offset of each of the 5 forward rows
    (di, dj) of the 3 x 3 x 3 neighbourhood: sequential, no hashing, branch-free
-   advance.
+   advance. A pair is kept only when the point bounding boxes of its two
+   coarse cells are within the cutoff (in sparse clouds most are not).
 3. Fine cells of one coarse cell are joined first; then, per neighbouring
    coarse pair, fine cell pairs in reach (one apart first, then two apart)
-   whose point bounding boxes are within the cutoff. Such a pair is joined
-   when some point pair is within the cutoff (points of one cell farther than
-   the cutoff from the other's box skipped, first link ends the search). A
+   whose point bounding boxes are within the cutoff. Two coarse cells of one
+   point each are linked at once (their box test was pdist's own). Otherwise
+   a pair is joined when some point pair is within the cutoff (points of one
+   cell farther than the cutoff from the other's box skipped; the larger
+   cell's distances counted in vectorised chunks, the first chunk with a link
+   ends the search). A
    pair already in one component is skipped; so is a whole coarse pair whose
    two coarse cells are each one component (all fine cells one root) and
    already joined. Tests of dense fine cells two apart wait until all other
