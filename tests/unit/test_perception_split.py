@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tubeavoid.params import LidarParams
-from tubeavoid.perception.split import part_radii, split_cluster
+from tubeavoid.perception.split import part_radii, split_cluster, voxel_centroids
 from tubeavoid.world import Box, Cylinder, GroundPlane, lidar_scan
 
 P = LidarParams()
@@ -79,3 +79,71 @@ def test_deterministic_and_validation():
         split_cluster(pts, 1.0, min_points=0)
     with pytest.raises(ValueError):
         split_cluster(pts[:, :2], 1.0)
+
+
+def _numpy_split(p, max_radius_m, min_points):
+    """The bisection as numpy computes it (BLAS covariance, LAPACK eigh): the
+    reference of the compiled one."""
+    done, todo = [], [np.arange(p.shape[0])]
+    while todo:
+        idx = todo.pop()
+        d = p[idx] - p[idx].mean(axis=0)
+        if idx.size < 2 * min_points or np.max(np.einsum("ij,ij->i", d, d)) <= max_radius_m**2:
+            done.append(idx)
+            continue
+        s = d @ np.linalg.eigh(d.T @ d)[1][:, 2]
+        left = s < 0.5 * (s.min() + s.max())
+        k = int(np.count_nonzero(left))
+        if k < min_points or idx.size - k < min_points:
+            left = np.zeros(idx.size, dtype=bool)
+            left[np.argsort(s, kind="stable")[: idx.size // 2]] = True
+        todo += [idx[~left], idx[left]]
+    return sorted(done, key=lambda a: int(a[0]))
+
+
+def _numpy_voxels(points, voxel_m):
+    cells = np.floor((points - points.min(axis=0)) / voxel_m).astype(np.int64)
+    span = cells.max(axis=0) + 1
+    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    reps = np.column_stack([np.bincount(inverse, weights=points[:, k]) for k in range(3)])
+    return reps / counts[:, None], inverse, counts
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_compiled_split_and_voxels_equal_numpy(seed):
+    """The compiled bisection gives numpy's parts, and the compiled voxels
+    numpy's centroids bit for bit, on walls, poles, blobs and sparse spreads
+    (min_points 1-5: the median cut included)."""
+    rng = np.random.default_rng(seed)
+    kind = seed % 4
+    n = int(rng.integers(5, 4000))
+    if kind == 0:  # a wall: 20 x 6 m, 5 cm thick
+        p = rng.uniform([0, 0, 0], [20, 0.05, 6], (n, 3))
+    elif kind == 1:  # a pole
+        p = rng.normal(0, [0.2, 0.2, 4.0], (n, 3))
+    elif kind == 2:  # blobs
+        p = rng.normal(0, 0.5, (n, 3)) + rng.uniform(-8, 8, (6, 3))[rng.integers(0, 6, n)]
+    else:  # sparse: many cuts end at the median
+        p = rng.uniform(-15, 15, (max(n // 50, 5), 3))
+    p = p @ np.linalg.qr(rng.normal(size=(3, 3)))[0] + rng.uniform(-50, 50, 3)
+    r_max = float(rng.uniform(0.5, 3.0))
+    m = int(rng.integers(1, 6))
+    got, want = split_cluster(p, r_max, m), _numpy_split(p, r_max, m)
+    assert len(got) == len(want)
+    assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+    v = float(rng.uniform(0.05, 0.5))
+    for a, b in zip(voxel_centroids(p, v), _numpy_voxels(p, v), strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_median_cut_when_the_middle_leaves_too_few():
+    """Nine points near the origin and one 10 m off: the cut through the
+    middle of the extent leaves one point, fewer than min_points = 3, so the
+    cut is at the median (five and five)."""
+    rng = np.random.default_rng(1)
+    p = np.vstack([rng.normal(0, 0.1, (9, 3)), [[10.0, 0.0, 0.0]]])
+    parts = split_cluster(p, 1.0, 3)
+    assert [len(a) for a in parts] == [5, 5]
+    assert 9 in parts[0] or 9 in parts[1]
+    assert all(np.array_equal(a, b) for a, b in zip(parts, _numpy_split(p, 1.0, 3), strict=True))

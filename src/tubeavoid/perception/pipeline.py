@@ -44,7 +44,7 @@ from tubeavoid.perception.bounding import (
 from tubeavoid.perception.clustering import cluster_points
 from tubeavoid.perception.ground import GroundSegmentation, segment_ground
 from tubeavoid.perception.numpy_order import centred
-from tubeavoid.perception.split import split_cluster, voxel_centroids
+from tubeavoid.perception.split import group_rows, split_cluster, voxel_centroids
 
 __all__ = ["PerceptionOutput", "SceneOutput", "bound_point_sets", "perceive", "perceive_scene"]
 
@@ -245,14 +245,13 @@ def _split_structure(
     # |p - c| <= |p - rep| + |rep - c| <= sqrt(3) v + (max_radius - sqrt(3) v),
     # with c the part's centroid of voxel centroids.
     inner = max(max_radius_m - np.sqrt(3.0) * v, 0.5 * max_radius_m)
-    out = []
-    order = np.argsort(inverse, kind="stable")
-    starts = np.concatenate([[0], np.cumsum(counts)])
-    for idx in split_cluster(reps, inner, 1):
-        members = np.concatenate([order[starts[j]:starts[j + 1]] for j in idx])
-        members.sort()
-        out.append((cluster[members], reps[idx].mean(axis=0)))
-    return out
+    parts = split_cluster(reps, inner, 1)
+    part_of_voxel = np.empty(reps.shape[0], dtype=np.int64)
+    for k, idx in enumerate(parts):
+        part_of_voxel[idx] = k
+    rows, starts = group_rows(part_of_voxel[inverse], len(parts))
+    return [(cluster[rows[starts[k]:starts[k + 1]]], reps[idx].mean(axis=0))
+            for k, idx in enumerate(parts)]
 
 
 def _is_structure(

@@ -21,8 +21,11 @@ needs fewer than ``2 min_points`` points spread over more than
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-__all__ = ["part_radii", "split_cluster", "voxel_centroids"]
+from tubeavoid.perception.clustering import _radix_order
+
+__all__ = ["group_rows", "part_radii", "split_cluster", "voxel_centroids"]
 
 
 def _radius(p: np.ndarray) -> float:
@@ -46,43 +49,150 @@ def split_cluster(points: np.ndarray, max_radius_m: float, min_points: int = 1) 
     Returns
     -------
     list of ndarray of int
-        Indices into ``points`` of each part, ascending within a part; the
-        parts are disjoint and cover every point. One part (all indices) when
-        the cluster is already within the bound.
+        Indices into ``points`` of each part, ascending within a part, the
+        parts in order of their first index; the parts are disjoint and cover
+        every point. One part (all indices) when the cluster is already within
+        the bound. The arrays are views of one index array.
     """
-    p = np.asarray(points, dtype=float)
+    p = np.ascontiguousarray(points, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {p.shape}")
     if not max_radius_m > 0.0:
         raise ValueError(f"max_radius_m must be > 0, got {max_radius_m!r}")
     if isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1:
         raise ValueError(f"min_points must be an integer >= 1, got {min_points!r}")
-    n = p.shape[0]
-    if n == 0:
+    if p.shape[0] == 0:
         return []
-    done: list[np.ndarray] = []
-    todo = [np.arange(n)]
-    while todo:
-        idx = todo.pop()
-        q = p[idx]
-        c = q.mean(axis=0)
-        d = q - c
-        if idx.size < 2 * min_points or np.max(np.einsum("ij,ij->i", d, d)) <= max_radius_m**2:
-            done.append(idx)
+    perm, starts = _split_segments(p, float(max_radius_m) ** 2, min_points)
+    return [perm[starts[k]:starts[k + 1]] for k in range(starts.size - 1)]
+
+
+@njit(cache=True)
+def _split_segments(p: np.ndarray, max_r2: float, min_points: int):
+    """:func:`split_cluster`'s bisection, compiled: (index array, part starts).
+
+    Each part is a segment of the index array, ascending; the segments are in
+    order of their first index. The arithmetic is numpy's where its order is
+    fixed (centroids row after row, squared norms ``(dx^2 + dy^2) + dz^2``);
+    the covariance and the projection on its principal axis are sums in row
+    order (numpy's BLAS may fuse or reorder them: the values can differ by an
+    ulp, which moves a cut only for a point within about 1e-15 m of it)."""
+    n = p.shape[0]
+    perm = np.arange(n)
+    tmp = np.empty(n, dtype=np.int64)
+    s = np.empty(n)
+    st_lo = np.empty(n + 1, dtype=np.int64)
+    st_hi = np.empty(n + 1, dtype=np.int64)
+    out_lo = np.empty(n, dtype=np.int64)
+    out_hi = np.empty(n, dtype=np.int64)
+    g = np.empty((3, 3))
+    n_out = 0
+    st_lo[0] = 0
+    st_hi[0] = n
+    top = 1
+    while top > 0:
+        top -= 1
+        lo = st_lo[top]
+        hi = st_hi[top]
+        m = hi - lo
+        i0 = perm[lo]
+        c0, c1, c2 = p[i0, 0], p[i0, 1], p[i0, 2]
+        for t in range(lo + 1, hi):
+            i = perm[t]
+            c0 += p[i, 0]
+            c1 += p[i, 1]
+            c2 += p[i, 2]
+        c0 /= m
+        c1 /= m
+        c2 /= m
+        r2 = 0.0
+        for t in range(lo, hi):
+            i = perm[t]
+            dx, dy, dz = p[i, 0] - c0, p[i, 1] - c1, p[i, 2] - c2
+            r2 = max(r2, dx * dx + dy * dy + dz * dz)
+        if m < 2 * min_points or r2 <= max_r2:
+            out_lo[n_out] = lo
+            out_hi[n_out] = hi
+            n_out += 1
             continue
-        _, vecs = np.linalg.eigh(d.T @ d)
-        s = d @ vecs[:, 2]  # along the principal axis
-        lo, hi = float(s.min()), float(s.max())
-        left = s < 0.5 * (lo + hi)
-        k = int(np.count_nonzero(left))
-        if k < min_points or idx.size - k < min_points:
-            order = np.argsort(s, kind="stable")
-            left = np.zeros(idx.size, dtype=bool)
-            left[order[: idx.size // 2]] = True
-        todo.append(idx[~left])
-        todo.append(idx[left])
-    done.sort(key=lambda a: int(a[0]))
-    return done
+        g[:, :] = 0.0
+        for t in range(lo, hi):
+            i = perm[t]
+            dx, dy, dz = p[i, 0] - c0, p[i, 1] - c1, p[i, 2] - c2
+            g[0, 0] += dx * dx
+            g[0, 1] += dx * dy
+            g[0, 2] += dx * dz
+            g[1, 1] += dy * dy
+            g[1, 2] += dy * dz
+            g[2, 2] += dz * dz
+        g[1, 0] = g[0, 1]
+        g[2, 0] = g[0, 2]
+        g[2, 1] = g[1, 2]
+        _, vecs = np.linalg.eigh(g)
+        a0, a1, a2 = vecs[0, 2], vecs[1, 2], vecs[2, 2]  # the principal axis
+        s_lo = np.inf
+        s_hi = -np.inf
+        for t in range(lo, hi):
+            i = perm[t]
+            v = (p[i, 0] - c0) * a0 + (p[i, 1] - c1) * a1 + (p[i, 2] - c2) * a2
+            s[t] = v
+            s_lo = min(s_lo, v)
+            s_hi = max(s_hi, v)
+        mid = 0.5 * (s_lo + s_hi)
+        k = 0
+        for t in range(lo, hi):
+            k += s[t] < mid
+        # Stable partition: the left side (s < mid), then the right, each in
+        # ascending index order; at the median instead if a side is too small.
+        n_left = 0
+        if k < min_points or m - k < min_points:
+            order = np.argsort(s[lo:hi], kind="mergesort")
+            left = np.zeros(m, dtype=np.bool_)
+            for t in range(m // 2):
+                left[order[t]] = True
+            for t in range(m):
+                if left[t]:
+                    tmp[lo + n_left] = perm[lo + t]
+                    n_left += 1
+            n_right = n_left
+            for t in range(m):
+                if not left[t]:
+                    tmp[lo + n_right] = perm[lo + t]
+                    n_right += 1
+        else:
+            for t in range(lo, hi):
+                if s[t] < mid:
+                    tmp[lo + n_left] = perm[t]
+                    n_left += 1
+            n_right = n_left
+            for t in range(lo, hi):
+                if not s[t] < mid:
+                    tmp[lo + n_right] = perm[t]
+                    n_right += 1
+        for t in range(lo, hi):
+            perm[t] = tmp[t]
+        # The right side waits, the left goes first (as a stack of parts).
+        st_lo[top] = lo + n_left
+        st_hi[top] = hi
+        st_lo[top + 1] = lo
+        st_hi[top + 1] = lo + n_left
+        top += 2
+    # Parts in order of their first (smallest) index.
+    first = np.empty(n_out, dtype=np.int64)
+    for j in range(n_out):
+        first[j] = perm[out_lo[j]]
+    rank = np.argsort(first)
+    out = np.empty(n, dtype=np.int64)
+    starts = np.empty(n_out + 1, dtype=np.int64)
+    pos = 0
+    for r in range(n_out):
+        j = rank[r]
+        starts[r] = pos
+        for t in range(out_lo[j], out_hi[j]):
+            out[pos] = perm[t]
+            pos += 1
+    starts[n_out] = pos
+    return out, starts
 
 
 def part_radii(points: np.ndarray, parts: list[np.ndarray]) -> np.ndarray:
@@ -124,11 +234,84 @@ def voxel_centroids(
     counts : ndarray, shape (M,)
         Points per voxel.
     """
-    cells = np.floor((points - points.min(axis=0)) / voxel_m).astype(np.int64)
-    span = cells.max(axis=0) + 1
-    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    reps = np.column_stack(
-        [np.bincount(inverse, weights=points[:, k]) for k in range(3)]
-    ) / counts[:, None]
+    return _voxel_centroids(np.ascontiguousarray(points, dtype=float), float(voxel_m))
+
+
+@njit(cache=True)
+def _voxel_centroids(p: np.ndarray, voxel_m: float):
+    """:func:`voxel_centroids`, compiled, bit for bit numpy's former
+    ``floor((p - min) / voxel)`` keys, ``unique`` ranks and ``bincount`` sums
+    (each voxel's points added in row order, then divided by their count).
+    The keys are ordered by the clustering's stable radix sort."""
+    n = p.shape[0]
+    lo = np.empty(3)
+    for k in range(3):
+        lo[k] = p[0, k]
+    for i in range(1, n):
+        for k in range(3):
+            lo[k] = min(lo[k], p[i, k])
+    cells = np.empty((n, 3), dtype=np.int64)
+    span = np.zeros(3, dtype=np.int64)
+    for i in range(n):
+        for k in range(3):
+            c = np.int64(np.floor((p[i, k] - lo[k]) / voxel_m))
+            cells[i, k] = c
+            span[k] = max(span[k], c + 1)
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        key[i] = (cells[i, 0] * span[1] + cells[i, 1]) * span[2] + cells[i, 2]
+    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0**62:
+        order, skey = _radix_order(key, span[0] * span[1] * span[2])
+    else:  # keys beyond the radix sort's range (as numpy's, they may wrap)
+        order = np.argsort(key, kind="mergesort")
+        skey = key[order]
+    inverse = np.empty(n, dtype=np.int64)
+    m = 0
+    for t in range(n):
+        if t > 0 and skey[t] != skey[t - 1]:
+            m += 1
+        inverse[order[t]] = m
+    m += 1
+    reps = np.zeros((m, 3))
+    counts = np.zeros(m, dtype=np.int64)
+    for i in range(n):
+        j = inverse[i]
+        counts[j] += 1
+        for k in range(3):
+            reps[j, k] += p[i, k]
+    for j in range(m):
+        for k in range(3):
+            reps[j, k] /= counts[j]
     return reps, inverse, counts
+
+
+@njit(cache=True)
+def group_rows(group_of: np.ndarray, n_groups: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of each group, ascending: (row indices, group starts).
+
+    Parameters
+    ----------
+    group_of : ndarray of int, shape (N,)
+        Group (0 .. n_groups - 1) of each row.
+    n_groups : int
+        Number of groups.
+
+    Returns
+    -------
+    rows : ndarray of int, shape (N,)
+        Row indices, group after group, ascending within a group.
+    starts : ndarray of int, shape (n_groups + 1,)
+        Group g is ``rows[starts[g]:starts[g + 1]]``.
+    """
+    starts = np.zeros(n_groups + 1, dtype=np.int64)
+    for i in range(group_of.size):
+        starts[group_of[i] + 1] += 1
+    for g in range(n_groups):
+        starts[g + 1] += starts[g]
+    pos = starts[:-1].copy()
+    rows = np.empty(group_of.size, dtype=np.int64)
+    for i in range(group_of.size):
+        g = group_of[i]
+        rows[pos[g]] = i
+        pos[g] += 1
+    return rows, starts
