@@ -11,18 +11,17 @@ use (a fraction of a second).
   rather than on its first scan. The calls go through the public functions
   (the guidance laws, then an :class:`~tubeavoid.avoider.Avoider` on a few
   simulated scans), so they compile exactly the signatures a flight uses.
-* :func:`start_warmup` runs it in a second process, guidance first, the
-  simulator's vehicle kernels last.
+* :func:`start_warmup` runs it in a second process: guidance first, then
+  the simulator's vehicle kernels, then the pipeline's scans.
 * :func:`warm_front_kernels` compiles, in the calling process, the kernels a
   flight reaches first: the LiDAR cast, ground segmentation, clustering, the
   sphere fits and the vehicle.
 * :func:`prepare_kernels` (``tubeavoid demo``, ``reproduce``, ``run`` and a
-  local ``campaign``) calls it; when its first kernel had to be compiled (a
-  fresh install), it starts the warm-up process (guidance and tracking,
-  without the vehicle) and waits for it before flying: the two halves
-  compile on two cores, each kernel once (the demo's first run: 16.6-18.9 s
-  on this 2-core machine, against 19.7-21.5 s when the job flew at once and
-  compiled whatever it reached before the warm-up process had). A kernel
+  local ``campaign``) calls it without the vehicle; when its first kernel
+  had to be compiled (a fresh install), it starts the warm-up process
+  (guidance, the vehicle, tracking) and waits for it before flying: the two
+  halves compile on two cores, each kernel once (measured figures of the
+  demo's first run: README, Speed). A kernel
   that both processes reach is compiled twice, with the same result (numba
   writes a cache entry atomically, and a kernel's machine code does not
   depend on which process compiled it).
@@ -64,8 +63,9 @@ def warm_kernels(
         kernels alone on a cold cache).
     vehicle : bool
         Also the simulator's vehicle kernels (controller and RK4 tick, the
-        loop's block of ticks), by a 0.1 s obstacle-free simulation, last
-        (about 3 s of compilation on a cold cache, 0.2 s to load).
+        loop's block of ticks), by a 0.1 s obstacle-free simulation, after
+        guidance and association (about 3 s of compilation on a cold cache,
+        0.2 s to load).
 
     Returns
     -------
@@ -108,6 +108,13 @@ def warm_kernels(
     centre = cluster.mean(axis=0)
     associate(samples, np.ones(2), now, np.ones(2, dtype=bool), [cluster], centre[None, :],
               np.array([np.linalg.norm(cluster - centre, axis=1).max()]), 0.4, 2.0)
+    if vehicle:
+        # The simulator's vehicle: the loop's own call, with a flight's
+        # argument types. Before the pipeline's scans: in
+        # :func:`prepare_kernels` the job compiles the front kernels
+        # meanwhile, which the scans below then load instead of compiling
+        # them a second time.
+        _fly_free()
     # 3. The pipeline: two spheres closing on the vehicle for 1.5 s, seen by
     # the LiDAR, so that ground segmentation, clustering, the sphere fits,
     # association, the Kalman filters and guidance run on real-looking scans.
@@ -133,13 +140,6 @@ def warm_kernels(
             scan = lidar_scan(np.zeros(3), np.zeros((0, 3)), np.zeros(0), lidar, time_s=t,
                               statics=[ground, lorry.at(t)])
             av.step(t, scan.points, np.zeros(3), np.zeros(3), goal, np.zeros(3))
-    if vehicle:
-        # 5. The simulator's vehicle: the loop's own call, with a flight's
-        # argument types. Last: a simulation needs it at its first tick, so
-        # a job that simulates compiles it itself before this process gets
-        # here (which then only loads it), and this process's core goes to
-        # the kernels the job needs later.
-        _fly_free()
     return time.perf_counter() - t0
 
 
@@ -330,11 +330,16 @@ def prepare_kernels(
     started: list[multiprocessing.Process | None] = []
 
     def fresh() -> None:
-        started.append(start_warmup(tuple(algorithms), scenes=scenes, vehicle=False))
+        started.append(start_warmup(tuple(algorithms), scenes=scenes, vehicle=True))
         if notice is not None:
             notice()
 
-    compiled = warm_front_kernels(on_compile=fresh, stop_if_cached=only_if_fresh) > 0
+    # The vehicle compiles in the second process (after guidance), which
+    # balances the two cores: about 9 s of front kernels here against 6 s of
+    # guidance and 3 s of vehicle there, on this 2-core machine. From the
+    # cache it is loaded at the first tick.
+    compiled = warm_front_kernels(vehicle=False, on_compile=fresh,
+                                  stop_if_cached=only_if_fresh) > 0
     if started and started[0] is not None:
         started[0].join(timeout=wait_s)
     return compiled
