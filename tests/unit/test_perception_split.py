@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tubeavoid.params import LidarParams
-from tubeavoid.perception.split import part_radii, split_cluster, voxel_centroids
+from tubeavoid.perception.split import part_geometry, part_radii, split_cluster, voxel_centroids
 from tubeavoid.world import Box, Cylinder, GroundPlane, lidar_scan
 
 P = LidarParams()
@@ -135,6 +135,17 @@ def test_compiled_split_and_voxels_equal_numpy(seed):
     v = float(rng.uniform(0.05, 0.5))
     for a, b in zip(voxel_centroids(p, v), _numpy_voxels(p, v), strict=True):
         assert np.array_equal(a, b)
+    # The parts' centres, centroids and extents: numpy's means and norms.
+    rows = np.concatenate(got)
+    starts = np.concatenate([[0], np.cumsum([a.size for a in got])])
+    centres, centroids, extents = part_geometry(p, rows, starts, p, rows, starts)
+    for k, idx in enumerate(got):
+        q = p[idx]
+        d = q - q.mean(axis=0)
+        assert np.array_equal(centres[k], q.mean(axis=0))
+        assert np.array_equal(centroids[k], q.mean(axis=0))
+        assert extents[k] == np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))
+        assert extents[k] <= r_max or idx.size < 2 * m
 
 
 def test_median_cut_when_the_middle_leaves_too_few():

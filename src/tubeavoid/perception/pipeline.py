@@ -44,7 +44,7 @@ from tubeavoid.perception.bounding import (
 from tubeavoid.perception.clustering import cluster_points
 from tubeavoid.perception.ground import GroundSegmentation, segment_ground
 from tubeavoid.perception.numpy_order import centred
-from tubeavoid.perception.split import group_rows, split_cluster, voxel_centroids
+from tubeavoid.perception.split import _split_segments, group_rows, part_geometry, voxel_centroids
 
 __all__ = ["PerceptionOutput", "SceneOutput", "bound_point_sets", "perceive", "perceive_scene"]
 
@@ -224,34 +224,38 @@ the voxel diagonal (0.26 m) of its voxel's centroid, so the voxels are split
 at ``max_part_radius_m`` minus that and the bound holds for every point."""
 
 
-def _part_sphere(points: np.ndarray, center: np.ndarray, margin_m: float) -> BoundingSphere:
-    """Sphere of a static part about ``center``: encloses every point, plus the margin."""
-    d = points - center
-    extent = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
-    return BoundingSphere(center, extent + margin_m, int(points.shape[0]), "centroid",
-                          points.mean(axis=0), float("nan"), float("nan"), extent)
+def _part_sphere(points: np.ndarray, center: np.ndarray, margin_m: float,
+                 centroid: np.ndarray, extent_m: float) -> BoundingSphere:
+    """Sphere of a static part about ``center``: encloses every point (its
+    largest distance from the centre is ``extent_m``), plus the margin."""
+    return BoundingSphere(center, extent_m + margin_m, int(points.shape[0]), "centroid",
+                          centroid, float("nan"), float("nan"), extent_m)
 
 
 def _split_structure(
     cluster: np.ndarray, max_radius_m: float, min_points: int
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Parts of a structure cluster as (points, centre): every point of a part
-    lies within ``max_radius_m`` of its centre (NED, m)."""
-    if cluster.shape[0] <= _SPLIT_DIRECT_POINTS:
-        parts = split_cluster(cluster, max_radius_m, min_points)
-        return [(cluster[i], cluster[i].mean(axis=0)) for i in parts]
-    v = _SPLIT_VOXEL_M
-    reps, inverse, counts = voxel_centroids(cluster, v)
-    # |p - c| <= |p - rep| + |rep - c| <= sqrt(3) v + (max_radius - sqrt(3) v),
-    # with c the part's centroid of voxel centroids.
-    inner = max(max_radius_m - np.sqrt(3.0) * v, 0.5 * max_radius_m)
-    parts = split_cluster(reps, inner, 1)
-    part_of_voxel = np.empty(reps.shape[0], dtype=np.int64)
-    for k, idx in enumerate(parts):
-        part_of_voxel[idx] = k
-    rows, starts = group_rows(part_of_voxel[inverse], len(parts))
-    return [(cluster[rows[starts[k]:starts[k + 1]]], reps[idx].mean(axis=0))
-            for k, idx in enumerate(parts)]
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+    """Parts of a structure cluster as (points, centre, centroid, extent):
+    every point of a part lies within ``max_radius_m`` of its centre (NED, m),
+    and at most ``extent`` from it."""
+    c = np.ascontiguousarray(cluster, dtype=np.float64)
+    if c.shape[0] <= _SPLIT_DIRECT_POINTS:
+        rows, starts = _split_segments(c, float(max_radius_m) ** 2, min_points)
+        centres, centroids, extents = part_geometry(c, rows, starts, c, rows, starts)
+    else:
+        v = _SPLIT_VOXEL_M
+        reps, inverse, _ = voxel_centroids(c, v)
+        # |p - c| <= |p - rep| + |rep - c| <= sqrt(3) v + (max_radius - sqrt(3) v),
+        # with c the part's centroid of voxel centroids.
+        inner = max(max_radius_m - np.sqrt(3.0) * v, 0.5 * max_radius_m)
+        vrows, vstarts = _split_segments(reps, float(inner) ** 2, 1)
+        part_of_voxel = np.empty(reps.shape[0], dtype=np.int64)
+        for k in range(vstarts.size - 1):
+            part_of_voxel[vrows[vstarts[k]:vstarts[k + 1]]] = k
+        rows, starts = group_rows(part_of_voxel[inverse], vstarts.size - 1)
+        centres, centroids, extents = part_geometry(c, rows, starts, reps, vrows, vstarts)
+    return [(c[rows[starts[k]:starts[k + 1]]], centres[k], centroids[k], float(extents[k]))
+            for k in range(starts.size - 1)]
 
 
 def _is_structure(
@@ -320,9 +324,9 @@ def perceive_scene(
     min_pts = max(p.min_cluster_points, 1)
     parts, part_spheres, part_structure = [], [], []
     for j, k in enumerate(structure_idx):
-        for q, centre in _split_structure(out.clusters[k], limit, min_pts):
+        for q, centre, centroid, extent in _split_structure(out.clusters[k], limit, min_pts):
             parts.append(q)
-            part_spheres.append(_part_sphere(q, centre, p.safety_margin_m))
+            part_spheres.append(_part_sphere(q, centre, p.safety_margin_m, centroid, extent))
             part_structure.append(j)
     keep = [k for k in range(out.n_clusters) if k not in set(structure_idx)]
     moving = PerceptionOutput(

@@ -20,12 +20,14 @@ needs fewer than ``2 min_points`` points spread over more than
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from tubeavoid.perception.clustering import _radix_order
 
-__all__ = ["group_rows", "part_radii", "split_cluster", "voxel_centroids"]
+__all__ = ["group_rows", "part_geometry", "part_radii", "split_cluster", "voxel_centroids"]
 
 
 def _radius(p: np.ndarray) -> float:
@@ -68,12 +70,72 @@ def split_cluster(points: np.ndarray, max_radius_m: float, min_points: int = 1) 
 
 
 @njit(cache=True)
+def part_geometry(points: np.ndarray, rows: np.ndarray, starts: np.ndarray,
+                  centre_points: np.ndarray, centre_rows: np.ndarray,
+                  centre_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre, centroid and extent of each part, bit for bit as numpy's means
+    and ``einsum("ij,ij->i")`` norms give them.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        The cluster's points, NED, m.
+    rows, starts : ndarray of int
+        Part k is ``points[rows[starts[k]:starts[k + 1]]]`` (ascending rows).
+    centre_points : ndarray, shape (M, 3)
+        Points whose mean is a part's centre, NED, m (``points`` itself, or
+        the voxel centroids the part was split on).
+    centre_rows, centre_starts : ndarray of int
+        Part k's centre is the mean of
+        ``centre_points[centre_rows[centre_starts[k]:centre_starts[k + 1]]]``.
+
+    Returns
+    -------
+    centres : ndarray, shape (K, 3)
+        NED, m.
+    centroids : ndarray, shape (K, 3)
+        Mean of each part's points, NED, m.
+    extents : ndarray, shape (K,)
+        Largest distance from the centre to a point of the part, m.
+    """
+    n_parts = starts.size - 1
+    centres = np.empty((n_parts, 3))
+    centroids = np.empty((n_parts, 3))
+    extents = np.empty(n_parts)
+    for k in range(n_parts):
+        for out, src, idx, lo, hi in ((centres, centre_points, centre_rows, centre_starts[k],
+                                       centre_starts[k + 1]),
+                                      (centroids, points, rows, starts[k], starts[k + 1])):
+            i0 = idx[lo]
+            c0, c1, c2 = src[i0, 0], src[i0, 1], src[i0, 2]
+            for t in range(lo + 1, hi):  # numpy's mean(axis=0): row after row
+                i = idx[t]
+                c0 += src[i, 0]
+                c1 += src[i, 1]
+                c2 += src[i, 2]
+            m = hi - lo
+            out[k, 0] = c0 / m
+            out[k, 1] = c1 / m
+            out[k, 2] = c2 / m
+        r2 = 0.0
+        for t in range(starts[k], starts[k + 1]):
+            i = rows[t]
+            dx = points[i, 0] - centres[k, 0]
+            dy = points[i, 1] - centres[k, 1]
+            dz = points[i, 2] - centres[k, 2]
+            r2 = max(r2, (dx * dx + dz * dz) + dy * dy)
+        extents[k] = math.sqrt(r2)
+    return centres, centroids, extents
+
+
+@njit(cache=True)
 def _split_segments(p: np.ndarray, max_r2: float, min_points: int):
     """:func:`split_cluster`'s bisection, compiled: (index array, part starts).
 
     Each part is a segment of the index array, ascending; the segments are in
     order of their first index. The arithmetic is numpy's where its order is
-    fixed (centroids row after row, squared norms ``(dx^2 + dy^2) + dz^2``);
+    fixed (centroids row after row, squared norms in the order of
+    ``einsum("ij,ij->i")``, ``(dx^2 + dz^2) + dy^2``);
     the covariance and the projection on its principal axis are sums in row
     order (numpy's BLAS may fuse or reorder them: the values can differ by an
     ulp, which moves a cut only for a point within about 1e-15 m of it)."""
@@ -109,7 +171,7 @@ def _split_segments(p: np.ndarray, max_r2: float, min_points: int):
         for t in range(lo, hi):
             i = perm[t]
             dx, dy, dz = p[i, 0] - c0, p[i, 1] - c1, p[i, 2] - c2
-            r2 = max(r2, dx * dx + dy * dy + dz * dz)
+            r2 = max(r2, (dx * dx + dz * dz) + dy * dy)  # einsum("ij,ij->i")'s order
         if m < 2 * min_points or r2 <= max_r2:
             out_lo[n_out] = lo
             out_hi[n_out] = hi

@@ -238,7 +238,11 @@ def _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el) -> tuple:  # pra
     # Bins centred on the sensor's rays (azimuth k * res from -180, elevation
     # -90 + j * res, tubeavoid.world.lidar): a ray on a bin edge would fall in
     # either bin by rounding and leave holes.
-    ia = int(math.floor((_atan2_deg(dy, dx) + 180.0) * (1.0 / az_res_deg) + 0.5)) % n_az
+    ia = int(math.floor((_atan2_deg(dy, dx) + 180.0) * (1.0 / az_res_deg) + 0.5))
+    # ``ia % n_az`` without an integer division: |atan2| <= 180 degrees puts
+    # ia in [0, round(360 / res) + 1], below 2 n_az (n_az >= 8 at the
+    # LiDAR's coarsest 45 degrees), where the two agree.
+    ia = ia - n_az if ia >= n_az else ia
     ie = int(math.floor((_atan2_deg(-dz, math.sqrt(h2)) + 90.0) * (1.0 / el_res_deg) + 0.5))
     return r, min(max(ie, 0), n_el - 1), ia
 
