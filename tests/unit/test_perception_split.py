@@ -158,3 +158,20 @@ def test_median_cut_when_the_middle_leaves_too_few():
     assert [len(a) for a in parts] == [5, 5]
     assert 9 in parts[0] or 9 in parts[1]
     assert all(np.array_equal(a, b) for a, b in zip(parts, _numpy_split(p, 1.0, 3), strict=True))
+
+
+def test_voxels_of_a_cloud_beyond_the_int64_key_space():
+    """Voxels of 1 cm over 200 km on every axis (a key space above 2**62):
+    grouped by their cells in lexicographic (x, y, z) order, as numpy's
+    ``unique`` of the cell rows, each centroid the mean of its points."""
+    rng = np.random.default_rng(5)
+    base = rng.uniform(-1e5, 1e5, (40, 3))
+    p = np.vstack([base, base + 0.001, base[:7] + 0.5])  # pairs share a voxel
+    v = 0.01
+    reps, inverse, counts = voxel_centroids(p, v)
+    cells = np.floor((p - p.min(axis=0)) / v).astype(np.int64)
+    uniq, inv_np, cnt_np = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    assert float(np.prod(cells.max(axis=0) + 1.0)) > 2.0**62
+    assert np.array_equal(inverse, inv_np.ravel()) and np.array_equal(counts, cnt_np)
+    for j in range(reps.shape[0]):
+        np.testing.assert_array_equal(reps[j], p[inverse == j].sum(axis=0) / counts[j])

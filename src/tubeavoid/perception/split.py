@@ -70,6 +70,32 @@ def split_cluster(points: np.ndarray, max_radius_m: float, min_points: int = 1) 
 
 
 @njit(cache=True)
+def _stable_argsort(v: np.ndarray) -> np.ndarray:
+    """Indices that sort ``v`` (float64), ties in index order: numpy's
+    ``argsort(kind="stable")`` for values without NaN (a bottom-up merge sort;
+    compiles in a fraction of numba's own mergesort's second)."""
+    n = v.size
+    a = np.arange(n)
+    b = np.empty(n, dtype=np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j = lo, mid
+            for t in range(lo, hi):
+                if i < mid and (j >= hi or v[a[i]] <= v[a[j]]):
+                    b[t] = a[i]
+                    i += 1
+                else:
+                    b[t] = a[j]
+                    j += 1
+        a, b = b, a
+        width *= 2
+    return a
+
+
+@njit(cache=True)
 def part_geometry(points: np.ndarray, rows: np.ndarray, starts: np.ndarray,
                   centre_points: np.ndarray, centre_rows: np.ndarray,
                   centre_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -208,7 +234,7 @@ def _split_segments(p: np.ndarray, max_r2: float, min_points: int):
         # ascending index order; at the median instead if a side is too small.
         n_left = 0
         if k < min_points or m - k < min_points:
-            order = np.argsort(s[lo:hi], kind="mergesort")
+            order = _stable_argsort(s[lo:hi])
             left = np.zeros(m, dtype=np.bool_)
             for t in range(m // 2):
                 left[order[t]] = True
@@ -243,7 +269,7 @@ def _split_segments(p: np.ndarray, max_r2: float, min_points: int):
     first = np.empty(n_out, dtype=np.int64)
     for j in range(n_out):
         first[j] = perm[out_lo[j]]
-    rank = np.argsort(first)
+    rank, _ = _radix_order(first, n)  # distinct indices below n
     out = np.empty(n, dtype=np.int64)
     starts = np.empty(n_out + 1, dtype=np.int64)
     pos = 0
@@ -324,9 +350,22 @@ def _voxel_centroids(p: np.ndarray, voxel_m: float):
         key[i] = (cells[i, 0] * span[1] + cells[i, 1]) * span[2] + cells[i, 2]
     if float(span[0]) * float(span[1]) * float(span[2]) < 2.0**62:
         order, skey = _radix_order(key, span[0] * span[1] * span[2])
-    else:  # keys beyond the radix sort's range (as numpy's, they may wrap)
-        order = np.argsort(key, kind="mergesort")
-        skey = key[order]
+    else:
+        # A key space beyond int64 (a cloud spread over more than about 2e6
+        # voxels per axis): the same order, lexicographic in (x, y, z) cells,
+        # by stable sorts on z, then y, then x; the keys only mark the groups.
+        order = np.arange(n)
+        for k in (2, 1, 0):
+            o, _ = _radix_order(np.ascontiguousarray(cells[order, k]), span[k])
+            order = order[o]
+        skey = np.empty(n, dtype=np.int64)
+        g = 0
+        for t in range(n):
+            if t > 0:
+                i, j = order[t], order[t - 1]
+                g += (cells[i, 0] != cells[j, 0]) | (cells[i, 1] != cells[j, 1]) | (
+                    cells[i, 2] != cells[j, 2])
+            skey[t] = g
     inverse = np.empty(n, dtype=np.int64)
     m = 0
     for t in range(n):
