@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from tubeavoid.avoider import STATIC_ID_BASE, Avoider  # noqa: E402
+from tubeavoid.avoider import FLOOR_ID, STATIC_ID_BASE, Avoider  # noqa: E402
 from tubeavoid.scenario import scenario_from_toml  # noqa: E402
 from tubeavoid.sim import simulate  # noqa: E402
 from tubeavoid.world.lidar import lidar_scan  # noqa: E402
@@ -134,6 +134,11 @@ def main() -> None:
             label=f"{out.static.n_clusters} static parts (keep-out r_s <= 3.5 m)")
     for e, tid in zip(out.estimates, out.track_ids, strict=True):
         if tid >= STATIC_ID_BASE:
+            continue
+        if tid == FLOOR_ID:  # the floor as a sphere at rest: the decision was taken again
+            ax.add_patch(Circle((e.position[0], e.position[2]), e.radius, fill=False, color="g",
+                                ls=":", lw=1.2))
+            ax.plot([], [], ":", color="g", label="floor sphere (decision taken again)")
             continue
         ax.add_patch(Circle((e.position[0], e.position[2]), e.radius, fill=False, color="r",
                             lw=1.5))
