@@ -73,8 +73,9 @@ def test_free_flight_over_noisy_sloped_ground():
 def test_poles_and_a_wall_are_passed(law):
     """A pole 0.3 m beside the path and a wall across it, both standing on
     the ground 5 m below. Straight flight hits the pole at 3.8 s; every law
-    flies past both and reaches the goal. Measured static separations (m):
-    tube 2.45, tube-safe 2.98, cone 2.48, vo 2.48, orca 2.47."""
+    flies past both and reaches the goal. Measured static separations (m,
+    on 1ebff6f): tube 2.57, tube-safe 2.70 (3.02 with its previous
+    defaults), cone 2.48, vo 2.48, orca 2.47."""
     scen = scenario_from_toml(STREET)
     r = simulate(scen, law)
     s = r.summary()
