@@ -92,6 +92,10 @@ at 4 m/s (``benchmarks/lorry.toml``: its motion is registered every scan)."""
 STAGES = ("ground", "cluster", "fits", "split", "motion", "assoc", "guide")
 GOAL_STRAIGHT_MAX_MS = 10.0
 GOAL_CLOSED_P99_MS = 3.0
+SCENE_P99_BUDGET_MS = 10.0
+"""Per-scan p99 budget of the scene flights (ground, structure), ms: no goal of
+issue 15 (whose 3 ms are the paper's flights), but the 50 ms scan period on a
+flight computer 5 times slower than this machine."""
 
 
 # --- recording -----------------------------------------------------------------
@@ -358,19 +362,23 @@ def main() -> None:
             print(row, flush=True)
             if rec["algorithm"] == "none":
                 verdicts.append((f"max on {rec['scenario']} straight, {alg}", mx,
-                                 GOAL_STRAIGHT_MAX_MS))  # fmt: skip
+                                 GOAL_STRAIGHT_MAX_MS, "goal"))  # fmt: skip
+            elif rec["scenario"] in ("sim1", "sim2"):
+                verdicts.append((f"p99 on {rec['scenario']} closed loop, {alg}", p99,
+                                 GOAL_CLOSED_P99_MS, "goal"))  # fmt: skip
             else:
                 verdicts.append((f"p99 on {rec['scenario']} closed loop, {alg}", p99,
-                                 GOAL_CLOSED_P99_MS))  # fmt: skip
+                                 SCENE_P99_BUDGET_MS, "budget"))  # fmt: skip
             if rec["algorithm"] == "none":
                 big = int(np.argmax(n_pts))
                 split = ", ".join(f"{s} {ms[big, 1 + k]:.2f}" for k, s in enumerate(STAGES))
                 split += f", other {other[big]:.2f}"
                 print(f"{'':>10} largest scan ({n_pts[big]} points): total "
                       f"{ms[big, 0]:.2f} ms ({split})")  # fmt: skip
-    print("\ngoals (issue 15):")
-    for label, value, goal in verdicts:
-        print(f"  {label:<38} {value:6.2f} ms  (goal <= {goal:g} ms: "
+    print("\ngoals (issue 15: the paper's flights) and budgets (scenes: the 50 ms scan "
+          "period on a flight computer 5 times slower):")
+    for label, value, goal, kind in verdicts:
+        print(f"  {label:<40} {value:6.2f} ms  ({kind} <= {goal:g} ms: "
               f"{'met' if value <= goal else 'NOT met'})")  # fmt: skip
     if not args.no_anchors:
         anchor_table(recs)
