@@ -299,11 +299,12 @@ def prepare_kernels(
 ) -> bool:
     """Have every kernel of a simulated flight compiled or loaded, on two cores.
 
-    :func:`warm_front_kernels` in this process. When its first kernel had to
-    be compiled (a fresh install), the second half (guidance and tracking:
-    :func:`warm_kernels` without the vehicle) compiles meanwhile in a process
-    of :func:`start_warmup`, and this waits for it, instead of compiling it
-    again at the first scans. From the cache nothing is started.
+    :func:`warm_front_kernels` in this process, without the vehicle. When its
+    first kernel had to be compiled (a fresh install), the second half
+    (guidance, the vehicle and tracking: :func:`warm_kernels`) compiles
+    meanwhile in a process of :func:`start_warmup`, and this waits for it,
+    instead of compiling it again at the first scans. From the cache nothing
+    is started.
 
     Parameters
     ----------

@@ -175,3 +175,16 @@ def test_voxels_of_a_cloud_beyond_the_int64_key_space():
     assert np.array_equal(inverse, inv_np.ravel()) and np.array_equal(counts, cnt_np)
     for j in range(reps.shape[0]):
         np.testing.assert_array_equal(reps[j], p[inverse == j].sum(axis=0) / counts[j])
+
+
+def test_bad_inputs_raise_instead_of_hanging():
+    """Non-finite points, an empty cloud and a voxel grid too fine for int64
+    cell indices are errors, not hangs or out-of-bounds reads."""
+    with pytest.raises(ValueError):
+        split_cluster(np.array([[0.0, 0.0, np.nan], [1.0, 0.0, 0.0]]), 1.0)
+    with pytest.raises(ValueError):
+        voxel_centroids(np.zeros((0, 3)), 0.1)
+    with pytest.raises(ValueError):
+        voxel_centroids(np.array([[0.0, 0.0, 0.0], [1e6, 0.0, 0.0], [3.0, 0.0, 0.0]]), 1.5e-13)
+    with pytest.raises(ValueError):
+        voxel_centroids(np.array([[0.0, 0.0, np.inf]]), 0.1)

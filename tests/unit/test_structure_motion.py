@@ -314,3 +314,14 @@ def test_seen_through_counts_points_in_front_of_the_earlier_returns():
     # Straight up there was no earlier return: nothing is known there.
     up = np.array([[0.0, 0.0, -5.0], [0.1, 0.0, -5.0]])
     assert seen_through(up, wall, np.zeros(3), 0.5, 0.5, 0.5) == (0, 0)
+
+
+def test_seen_through_skips_non_finite_points():
+    """NaN or infinite points (here and in the earlier scan) are neither free
+    nor known: they have no direction to look along."""
+    wall = np.array([[10.0, y, z] for y in np.linspace(-1, 1, 9) for z in np.linspace(-1, 1, 9)])
+    bad = np.array([[np.nan, 1.0, 1.0], [np.inf, 0.0, 0.0], [5.0, 0.0, -np.inf]])
+    assert seen_through(bad, wall, np.zeros(3), 0.5, 0.5, 0.5) == (0, 0)
+    front = np.array([[5.0, 0.0, 0.0]])
+    assert seen_through(front, np.vstack([wall, bad]), np.zeros(3), 0.5, 0.5, 0.5) == \
+        seen_through(front, wall, np.zeros(3), 0.5, 0.5, 0.5)

@@ -219,7 +219,7 @@ def _radix_order(key: np.ndarray, n_keys: int):
     """Stable sort of non-negative int64 keys below ``n_keys``: (order, sorted keys)."""
     n = key.size
     bits = 1
-    while (1 << bits) < n_keys:
+    while bits < 63 and (1 << bits) < n_keys:  # 1 << 63 would wrap
         bits += 1
     passes = (bits + _RADIX_BITS - 1) // _RADIX_BITS
     width = (bits + passes - 1) // passes

@@ -55,6 +55,12 @@ def split_cluster(points: np.ndarray, max_radius_m: float, min_points: int = 1) 
         parts in order of their first index; the parts are disjoint and cover
         every point. One part (all indices) when the cluster is already within
         the bound. The arrays are views of one index array.
+
+    Raises
+    ------
+    ValueError
+        If ``points`` is not (N, 3) or not finite, ``max_radius_m`` is not
+        positive, or ``min_points`` is not an integer >= 1.
     """
     p = np.ascontiguousarray(points, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3:
@@ -65,6 +71,8 @@ def split_cluster(points: np.ndarray, max_radius_m: float, min_points: int = 1) 
         raise ValueError(f"min_points must be an integer >= 1, got {min_points!r}")
     if p.shape[0] == 0:
         return []
+    if not np.isfinite(p).all():
+        raise ValueError("points must be finite")
     perm, starts = _split_segments(p, float(max_radius_m) ** 2, min_points)
     return [perm[starts[k]:starts[k + 1]] for k in range(starts.size - 1)]
 
@@ -105,7 +113,8 @@ def part_geometry(points: np.ndarray, rows: np.ndarray, starts: np.ndarray,
     Parameters
     ----------
     points : ndarray, shape (N, 3)
-        The cluster's points, NED, m.
+        The cluster's points, NED, m (float64, C order, as ``centre_points``;
+        the index arrays int64).
     rows, starts : ndarray of int
         Part k is ``points[rows[starts[k]:starts[k + 1]]]`` (ascending rows).
     centre_points : ndarray, shape (M, 3)
@@ -163,8 +172,13 @@ def _split_segments(p: np.ndarray, max_r2: float, min_points: int):
     fixed (centroids row after row, squared norms in the order of
     ``einsum("ij,ij->i")``, ``(dx^2 + dz^2) + dy^2``);
     the covariance and the projection on its principal axis are sums in row
-    order (numpy's BLAS may fuse or reorder them: the values can differ by an
-    ulp, which moves a cut only for a point within about 1e-15 m of it)."""
+    order (numpy's BLAS may fuse or reorder them, depending on the machine).
+    Their values can then differ from numpy's by an ulp. That moves a cut for
+    points tied with it to about 1e-15 m (a lattice, a vertical pole's rings),
+    flips the side of points exactly on it when LAPACK returns the axis with
+    the other sign, and turns the axis itself when the two largest
+    eigenvalues are (nearly) equal: the bound holds either way, but the parts
+    differ. Recorded flights' clusters: 2 of 3,211 split differently."""
     n = p.shape[0]
     perm = np.arange(n)
     tmp = np.empty(n, dtype=np.int64)
@@ -321,8 +335,21 @@ def voxel_centroids(
         Voxel (row of ``reps``) of each point.
     counts : ndarray, shape (M,)
         Points per voxel.
+
+    Raises
+    ------
+    ValueError
+        If ``points`` is empty or not (N, 3), not finite, ``voxel_m`` is not
+        positive, or an axis spans 2**61 voxels or more.
     """
-    return _voxel_centroids(np.ascontiguousarray(points, dtype=float), float(voxel_m))
+    p = np.ascontiguousarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
+        raise ValueError(f"points must have shape (N, 3) with N >= 1, got {p.shape}")
+    if not voxel_m > 0.0 or not np.isfinite(p).all():
+        raise ValueError("points must be finite and voxel_m > 0")
+    if float(np.max(np.ptp(p, axis=0))) / voxel_m >= 2.0**61:
+        raise ValueError("points: too many voxels per axis for int64 cell indices")
+    return _voxel_centroids(p, float(voxel_m))
 
 
 @njit(cache=True)

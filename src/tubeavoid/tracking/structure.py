@@ -241,7 +241,8 @@ def _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el) -> tuple:  # pra
     ia = int(math.floor((_atan2_deg(dy, dx) + 180.0) * (1.0 / az_res_deg) + 0.5))
     # ``ia % n_az`` without an integer division: |atan2| <= 180 degrees puts
     # ia in [0, round(360 / res) + 1], below 2 n_az (n_az >= 8 at the
-    # LiDAR's coarsest 45 degrees), where the two agree.
+    # LiDAR's coarsest 45 degrees), where the two agree. (A non-finite point
+    # gives a meaningless index here: the callers skip it by its range.)
     ia = ia - n_az if ia >= n_az else ia
     ie = int(math.floor((_atan2_deg(-dz, math.sqrt(h2)) + 90.0) * (1.0 / el_res_deg) + 0.5))
     return r, min(max(ie, 0), n_el - 1), ia
@@ -253,7 +254,7 @@ def _depth_image(points, origin, az_res_deg, el_res_deg, n_az, n_el):  # pragma:
     img = np.full(n_el * n_az, np.inf)
     for i in range(points.shape[0]):
         r, ie, ia = _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el)
-        if r <= 0.0:
+        if not 0.0 < r < np.inf:  # at the origin, or a non-finite point
             continue
         k = ie * n_az + ia
         if r < img[k]:
@@ -269,7 +270,7 @@ def _free_count(points, origin, img, az_res_deg, el_res_deg, n_az, n_el,
     known = 0
     for i in range(points.shape[0]):
         r, ie, ia = _ray(points, i, origin, az_res_deg, el_res_deg, n_az, n_el)
-        if r <= 0.0:
+        if not 0.0 < r < np.inf:  # at the origin, or a non-finite point
             continue
         if img[ie * n_az + ia] == np.inf:
             continue
