@@ -345,10 +345,8 @@ def voxel_centroids(
     p = np.ascontiguousarray(points, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
         raise ValueError(f"points must have shape (N, 3) with N >= 1, got {p.shape}")
-    if not voxel_m > 0.0 or not np.isfinite(p).all():
-        raise ValueError("points must be finite and voxel_m > 0")
-    if float(np.max(np.ptp(p, axis=0))) / voxel_m >= 2.0**61:
-        raise ValueError("points: too many voxels per axis for int64 cell indices")
+    if not voxel_m > 0.0:
+        raise ValueError(f"voxel_m must be > 0, got {voxel_m!r}")
     return _voxel_centroids(p, float(voxel_m))
 
 
@@ -360,11 +358,22 @@ def _voxel_centroids(p: np.ndarray, voxel_m: float):
     The keys are ordered by the clustering's stable radix sort."""
     n = p.shape[0]
     lo = np.empty(3)
+    hi = np.empty(3)
     for k in range(3):
         lo[k] = p[0, k]
-    for i in range(1, n):
+        hi[k] = p[0, k]
+    finite = True
+    for i in range(n):
         for k in range(3):
-            lo[k] = min(lo[k], p[i, k])
+            v = p[i, k]
+            finite &= math.isfinite(v)
+            lo[k] = min(lo[k], v)
+            hi[k] = max(hi[k], v)
+    if not finite:
+        raise ValueError("points must be finite")
+    for k in range(3):
+        if (hi[k] - lo[k]) / voxel_m >= 2.0**61:
+            raise ValueError("points: too many voxels per axis for int64 cell indices")
     cells = np.empty((n, 3), dtype=np.int64)
     span = np.zeros(3, dtype=np.int64)
     for i in range(n):
