@@ -63,7 +63,7 @@ from tubeavoid.guidance.registry import DEFAULT_ALGORITHM, get_law
 from tubeavoid.params import AllParams
 from tubeavoid.perception.ground import GroundSegmentation
 from tubeavoid.perception.pipeline import PerceptionOutput, perceive_scene
-from tubeavoid.tracking.manager import _AGE_TOL_S, TrackManager
+from tubeavoid.tracking.manager import TrackManager, filter_old_enough
 from tubeavoid.tracking.structure import StructureMotion
 from tubeavoid.types import GuidanceDecision, ObstacleEstimate, TrackerOutput
 
@@ -168,7 +168,8 @@ def estimates_at(
     for tr in tracker_out.tracks:
         start = tr.first_detected_s if tr.filter_start_s is None else tr.filter_start_s
         if not tr.usable and (
-            young_after_s is None or tracker_out.time_s - start < young_after_s - _AGE_TOL_S
+            young_after_s is None
+            or not filter_old_enough(tracker_out.time_s - start, young_after_s)
         ):
             continue
         p, v, a = tr.x[0:3], tr.x[3:6], tr.x[6:9]

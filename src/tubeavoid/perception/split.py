@@ -138,29 +138,40 @@ def part_geometry(points: np.ndarray, rows: np.ndarray, starts: np.ndarray,
     centroids = np.empty((n_parts, 3))
     extents = np.empty(n_parts)
     for k in range(n_parts):
-        for out, src, idx, lo, hi in ((centres, centre_points, centre_rows, centre_starts[k],
-                                       centre_starts[k + 1]),
-                                      (centroids, points, rows, starts[k], starts[k + 1])):
-            i0 = idx[lo]
-            c0, c1, c2 = src[i0, 0], src[i0, 1], src[i0, 2]
-            for t in range(lo + 1, hi):  # numpy's mean(axis=0): row after row
-                i = idx[t]
-                c0 += src[i, 0]
-                c1 += src[i, 1]
-                c2 += src[i, 2]
-            m = hi - lo
-            out[k, 0] = c0 / m
-            out[k, 1] = c1 / m
-            out[k, 2] = c2 / m
-        r2 = 0.0
-        for t in range(starts[k], starts[k + 1]):
-            i = rows[t]
-            dx = points[i, 0] - centres[k, 0]
-            dy = points[i, 1] - centres[k, 1]
-            dz = points[i, 2] - centres[k, 2]
-            r2 = max(r2, (dx * dx + dz * dz) + dy * dy)
-        extents[k] = math.sqrt(r2)
+        c0, c1, c2 = _rows_mean(centre_points, centre_rows, centre_starts[k], centre_starts[k + 1])
+        centres[k, 0], centres[k, 1], centres[k, 2] = c0, c1, c2
+        centroids[k, 0], centroids[k, 1], centroids[k, 2] = _rows_mean(
+            points, rows, starts[k], starts[k + 1])
+        extents[k] = math.sqrt(_rows_max_sq(points, rows, starts[k], starts[k + 1], c0, c1, c2))
     return centres, centroids, extents
+
+
+@njit(cache=True, inline="always")
+def _rows_mean(p: np.ndarray, idx: np.ndarray, lo: int, hi: int) -> tuple[float, float, float]:
+    """Mean of the rows ``p[idx[lo:hi]]`` (hi > lo) as numpy's ``mean(axis=0)``
+    forms it: row after row from the first, then divided by the count."""
+    i0 = idx[lo]
+    c0, c1, c2 = p[i0, 0], p[i0, 1], p[i0, 2]
+    for t in range(lo + 1, hi):
+        i = idx[t]
+        c0 += p[i, 0]
+        c1 += p[i, 1]
+        c2 += p[i, 2]
+    m = hi - lo
+    return c0 / m, c1 / m, c2 / m
+
+
+@njit(cache=True, inline="always")
+def _rows_max_sq(p: np.ndarray, idx: np.ndarray, lo: int, hi: int,
+                 c0: float, c1: float, c2: float) -> float:
+    """Largest squared distance from (c0, c1, c2) of the rows ``p[idx[lo:hi]]``,
+    each summed in the order of ``einsum("ij,ij->i")``: (dx^2 + dz^2) + dy^2."""
+    r2 = 0.0
+    for t in range(lo, hi):
+        i = idx[t]
+        dx, dy, dz = p[i, 0] - c0, p[i, 1] - c1, p[i, 2] - c2
+        r2 = max(r2, (dx * dx + dz * dz) + dy * dy)
+    return r2
 
 
 @njit(cache=True)
@@ -197,21 +208,8 @@ def _split_segments(p: np.ndarray, max_r2: float, min_points: int):
         lo = st_lo[top]
         hi = st_hi[top]
         m = hi - lo
-        i0 = perm[lo]
-        c0, c1, c2 = p[i0, 0], p[i0, 1], p[i0, 2]
-        for t in range(lo + 1, hi):
-            i = perm[t]
-            c0 += p[i, 0]
-            c1 += p[i, 1]
-            c2 += p[i, 2]
-        c0 /= m
-        c1 /= m
-        c2 /= m
-        r2 = 0.0
-        for t in range(lo, hi):
-            i = perm[t]
-            dx, dy, dz = p[i, 0] - c0, p[i, 1] - c1, p[i, 2] - c2
-            r2 = max(r2, (dx * dx + dz * dz) + dy * dy)  # einsum("ij,ij->i")'s order
+        c0, c1, c2 = _rows_mean(p, perm, lo, hi)
+        r2 = _rows_max_sq(p, perm, lo, hi, c0, c1, c2)
         if m < 2 * min_points or r2 <= max_r2:
             out_lo[n_out] = lo
             out_hi[n_out] = hi

@@ -66,6 +66,14 @@ _AGE_TOL_S = 1e-9
 """Tolerance on the track age test, s: detection at 2.60 s is usable at 3.60 s
 although 3.6 - 2.6 < 1.0 in floating point."""
 
+
+def filter_old_enough(age_s: float, period_s: float) -> bool:
+    """Has a filter of age ``age_s`` (s) run for ``period_s`` (s)? Within
+    ``_AGE_TOL_S``, so that ages formed from tick times count the period's
+    last tick."""
+    return age_s >= period_s - _AGE_TOL_S
+
+
 COAST_INSIDE_M = 1.0
 """A missing converged track coasts only if its predicted sphere's nearest
 point is at least this far inside the sensor range, m. An obstacle that close
@@ -144,7 +152,7 @@ class TrackManager:
     def _usable(self, track: _Track, time_s: float) -> bool:
         # The convergence period counts from the start of the filter that
         # produces the estimate: a restart (centroid -> fit) starts it again.
-        return time_s - track.filter_start_s >= self.params.convergence_time_s - _AGE_TOL_S
+        return filter_old_enough(time_s - track.filter_start_s, self.params.convergence_time_s)
 
     def _body_radius(self, track: _Track) -> float:
         if np.isfinite(track.fit_radius):
